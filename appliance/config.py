@@ -1,0 +1,161 @@
+"""appliance.toml: every setting has a built-in default, so no file is needed.
+
+A file may set any subset. Unknown sections or keys, wrong types and values
+out of range are refused with a message naming the key, so a typo never
+silently falls back to a default.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+class ConfigError(ValueError):
+    """appliance.toml (or a command-line override) is not valid."""
+
+
+def default_data_dir() -> Path:
+    base = os.environ.get("XDG_DATA_HOME") or os.path.join(os.path.expanduser("~"), ".local", "share")
+    return Path(base) / "skill-appliance"
+
+
+@dataclass
+class RobotConfig:
+    hardware: str = "emulator"  # "emulator" or "krc"
+    listen_host: str = "127.0.0.1"  # where the FRI remote side binds
+    listen_port: int = 49938
+    cycle_ms: float = 1.0
+
+
+@dataclass
+class EmulatorConfig:
+    scene: str = "planing"
+    lockstep: bool = False
+    control_port: int = 0  # 0: any free loopback port
+
+
+@dataclass
+class SensorConfig:
+    protocol: str = "netcanoem"  # "netcanoem", "netft-can", "rdt" or "none"
+    interface: str = "socketcand"
+    channel: str = "can0"
+    host: str = "127.0.0.1"
+    port: int = 0  # 0 with the emulator: the emulator's socketcand port
+    base_id: int = 0x20
+
+
+@dataclass
+class LimitsConfig:
+    workspace_min_m: list = field(default_factory=lambda: [-0.9, -0.9, 0.0])
+    workspace_max_m: list = field(default_factory=lambda: [0.9, 0.9, 1.3])
+    max_speed_m_s: float = 0.5
+    max_acceleration_m_s2: float = 5.0
+    max_force_n: float = 60.0
+    max_step_m: float = 0.0005
+    watchdog_s: float = 0.05
+
+
+@dataclass
+class PanelConfig:
+    host: str = "127.0.0.1"
+    port: int = 8080
+    require_token: bool = False  # a token is always required off loopback
+
+
+@dataclass
+class Config:
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    emulator: EmulatorConfig = field(default_factory=EmulatorConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    panel: PanelConfig = field(default_factory=PanelConfig)
+
+    def validate(self) -> "Config":
+        _one_of("robot.hardware", self.robot.hardware, ("emulator", "krc"))
+        _one_of("sensor.protocol", self.sensor.protocol, ("netcanoem", "netft-can", "rdt", "none"))
+        _port("robot.listen_port", self.robot.listen_port)
+        _port("emulator.control_port", self.emulator.control_port, allow_zero=True)
+        _port("sensor.port", self.sensor.port, allow_zero=True)
+        _port("panel.port", self.panel.port, allow_zero=True)
+        if not 1.0 <= self.robot.cycle_ms <= 100.0:
+            raise ConfigError(f"robot.cycle_ms must be 1..100 ms (FRI's range), got {self.robot.cycle_ms}")
+        if not 0 <= self.sensor.base_id <= 0x7F:
+            raise ConfigError(f"sensor.base_id must be 0..0x7F, got {self.sensor.base_id:#x}")
+        lo, hi = self.limits.workspace_min_m, self.limits.workspace_max_m
+        if len(lo) != 3 or len(hi) != 3 or any(a >= b for a, b in zip(lo, hi)):
+            raise ConfigError("limits.workspace_min_m / workspace_max_m must be 3 numbers each, min < max")
+        for name in ("max_speed_m_s", "max_acceleration_m_s2", "max_force_n", "max_step_m", "watchdog_s"):
+            if getattr(self.limits, name) <= 0:
+                raise ConfigError(f"limits.{name} must be positive")
+        return self
+
+
+def _one_of(key: str, value, allowed) -> None:
+    if value not in allowed:
+        raise ConfigError(f"{key} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
+
+
+def _port(key: str, value: int, allow_zero: bool = False) -> None:
+    if not (0 if allow_zero else 1) <= value <= 65535:
+        raise ConfigError(f"{key} must be a port number, got {value}")
+
+
+def _merge(section_obj, section_name: str, values: dict) -> None:
+    fields = {f.name: f for f in dataclasses.fields(section_obj)}
+    for key, value in values.items():
+        if key not in fields:
+            raise ConfigError(f"unknown setting [{section_name}] {key} (known: {', '.join(fields)})")
+        current = getattr(section_obj, key)
+        if isinstance(current, bool) != isinstance(value, bool) or (
+            isinstance(current, (int, float)) and not isinstance(value, (int, float))
+        ):
+            raise ConfigError(f"[{section_name}] {key} must be {type(current).__name__}, got {value!r}")
+        if isinstance(current, str) and not isinstance(value, str):
+            raise ConfigError(f"[{section_name}] {key} must be a string, got {value!r}")
+        if isinstance(current, int) and not isinstance(current, bool) and isinstance(value, float):
+            raise ConfigError(f"[{section_name}] {key} must be a whole number, got {value!r}")
+        setattr(section_obj, key, value)
+
+
+def load_config(path: str | os.PathLike | None = None) -> Config:
+    """The configuration: built-in defaults overlaid with ``path`` (or ./appliance.toml)."""
+    config = Config()
+    if path is None:
+        candidate = Path("appliance.toml")
+        if not candidate.exists():
+            return config.validate()
+        path = candidate
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path} is not valid TOML: {exc}") from None
+    sections = {f.name for f in dataclasses.fields(config)}
+    for name, values in data.items():
+        if name not in sections:
+            raise ConfigError(f"{path}: unknown section [{name}] (known: {', '.join(sorted(sections))})")
+        if not isinstance(values, dict):
+            raise ConfigError(f"{path}: [{name}] must be a table")
+        try:
+            _merge(getattr(config, name), name, values)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
+    try:
+        return config.validate()
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+def resolve_data_dir(arg: str | None) -> Path:
+    """The data directory from --data-dir or the default, created if missing."""
+    path = Path(arg) if arg else default_data_dir()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create data directory {path}: {exc.strerror}") from None
+    return path
