@@ -13,7 +13,7 @@ import pkgutil
 import sys
 
 from appliance import commands
-from appliance.config import ConfigError, default_data_dir
+from appliance.config import ConfigError, default_data_dir, load_config
 from appliance.errors import UserError
 
 
@@ -58,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        # Loaded before any command runs, so a bad file is refused up front.
+        args.app_config = load_config(args.config)
         return int(args._run(args) or 0)
     except (UserError, ConfigError) as exc:
         print(f"appliance {args.command}: error: {exc}", file=sys.stderr)

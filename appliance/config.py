@@ -12,6 +12,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from drivers.fri.safety import SafetyLimits
+
 
 class ConfigError(ValueError):
     """appliance.toml (or a command-line override) is not valid."""
@@ -48,17 +50,6 @@ class SensorConfig:
 
 
 @dataclass
-class LimitsConfig:
-    workspace_min_m: list = field(default_factory=lambda: [-0.9, -0.9, 0.0])
-    workspace_max_m: list = field(default_factory=lambda: [0.9, 0.9, 1.3])
-    max_speed_m_s: float = 0.5
-    max_acceleration_m_s2: float = 5.0
-    max_force_n: float = 60.0
-    max_step_m: float = 0.0005
-    watchdog_s: float = 0.05
-
-
-@dataclass
 class PanelConfig:
     host: str = "127.0.0.1"
     port: int = 8080
@@ -70,7 +61,7 @@ class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     emulator: EmulatorConfig = field(default_factory=EmulatorConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
-    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    limits: SafetyLimits = field(default_factory=SafetyLimits)  # [limits]: drivers/fri/safety.py
     panel: PanelConfig = field(default_factory=PanelConfig)
 
     def validate(self) -> "Config":
@@ -84,12 +75,6 @@ class Config:
             raise ConfigError(f"robot.cycle_ms must be 1..100 ms (FRI's range), got {self.robot.cycle_ms}")
         if not 0 <= self.sensor.base_id <= 0x7F:
             raise ConfigError(f"sensor.base_id must be 0..0x7F, got {self.sensor.base_id:#x}")
-        lo, hi = self.limits.workspace_min_m, self.limits.workspace_max_m
-        if len(lo) != 3 or len(hi) != 3 or any(a >= b for a, b in zip(lo, hi)):
-            raise ConfigError("limits.workspace_min_m / workspace_max_m must be 3 numbers each, min < max")
-        for name in ("max_speed_m_s", "max_acceleration_m_s2", "max_force_n", "max_step_m", "watchdog_s"):
-            if getattr(self.limits, name) <= 0:
-                raise ConfigError(f"limits.{name} must be positive")
         return self
 
 
@@ -120,6 +105,18 @@ def _merge(section_obj, section_name: str, values: dict) -> None:
         setattr(section_obj, key, value)
 
 
+def _limits(values: dict) -> SafetyLimits:
+    known = {f.name for f in dataclasses.fields(SafetyLimits)}
+    for key in values:
+        if key not in known:
+            raise ConfigError(f"unknown setting [limits] {key} (known: {', '.join(sorted(known))})")
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+    try:
+        return SafetyLimits(**values)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"[limits] {exc}") from None
+
+
 def load_config(path: str | os.PathLike | None = None) -> Config:
     """The configuration: built-in defaults overlaid with ``path`` (or ./appliance.toml)."""
     config = Config()
@@ -142,7 +139,10 @@ def load_config(path: str | os.PathLike | None = None) -> Config:
         if not isinstance(values, dict):
             raise ConfigError(f"{path}: [{name}] must be a table")
         try:
-            _merge(getattr(config, name), name, values)
+            if name == "limits":
+                config.limits = _limits(values)
+            else:
+                _merge(getattr(config, name), name, values)
         except ConfigError as exc:
             raise ConfigError(f"{path}: {exc}") from None
     try:

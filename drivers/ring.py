@@ -12,6 +12,7 @@ overwritten during the copy is reported as lost, never returned torn.
 """
 from __future__ import annotations
 
+import multiprocessing
 from multiprocessing import resource_tracker, shared_memory
 
 import numpy as np
@@ -29,8 +30,11 @@ def _attach(name: str) -> shared_memory.SharedMemory:
     except FileNotFoundError:
         raise RingError(f"no shared-memory ring named {name}") from None
     # Python < 3.13 registers attached blocks with the resource tracker,
-    # which would unlink the owner's block when this process exits.
-    resource_tracker.unregister(shm._name, "shared_memory")
+    # which would unlink the owner's block when this process exits. A
+    # multiprocessing child shares its parent's tracker, where that entry is
+    # the owner's own: leave it alone there.
+    if multiprocessing.parent_process() is None:
+        resource_tracker.unregister(shm._name, "shared_memory")
     return shm
 
 

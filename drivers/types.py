@@ -69,6 +69,8 @@ CYCLE_SAMPLE_DTYPE = np.dtype(
         ("ft_counter", "<u4"),
         ("ft_t_host_s", "<f8"),
         ("ft_wrench", "<f8", (6,)),  # tared sensor-frame wrench
+    ("cmd_flags", "<u4"),  # FRI cmdFlags sent this cycle
+    ("setpoint_cart_damping", "<f8", (6,)),  # normalised, with setpoint_cart_stiffness
     ]
 )
 

@@ -1,0 +1,267 @@
+"""Safety limits of the link: the trajectory check before motion and the
+per-cycle guards applied while commanding.
+
+Frames are FRI 12-float [R|p] row-major (metres); wrenches are FRI's task
+order [Fx, Fy, Fz, Tz, Ty, Tx] (N, Nm); stiffness [x, y, z, A, B, C] in N/m
+and Nm/rad; damping normalised.
+
+The per-cycle functions write into preallocated arrays and allocate only on
+the rare clamping path (a rotation step beyond the bound).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    workspace_min_m: tuple[float, float, float] = (-0.9, -0.9, 0.0)
+    workspace_max_m: tuple[float, float, float] = (0.9, 0.9, 1.3)
+    max_speed_m_s: float = 0.5
+    max_angular_speed_rad_s: float = 2.0
+    max_acceleration_m_s2: float = 5.0
+    max_force_n: float = 60.0  # commanded addTcpFT force norm
+    max_torque_nm: float = 10.0  # commanded addTcpFT torque, per component
+    stop_force_n: float = 200.0  # measured estExtTcpFT force norm that latches STOPPED
+    max_step_m: float = 0.0005  # per cycle setpoint translation step
+    max_step_rad: float = 0.002  # per cycle setpoint rotation step
+    max_translational_stiffness_n_m: float = 5000.0
+    max_rotational_stiffness_nm_rad: float = 300.0
+    max_damping: float = 1.0  # normalised
+    max_start_offset_m: float = 0.02  # first trajectory point from the current pose
+    watchdog_timeout_s: float = 0.05  # execute: no fresh setpoint -> hold
+    link_loss_timeout_s: float = 0.1  # no measurement -> link lost
+
+    def __post_init__(self) -> None:
+        if len(self.workspace_min_m) != 3 or len(self.workspace_max_m) != 3:
+            raise ValueError("workspace_min_m and workspace_max_m need 3 values (x, y, z metres)")
+        if any(lo >= hi for lo, hi in zip(self.workspace_min_m, self.workspace_max_m)):
+            raise ValueError(
+                f"workspace box is empty: min {self.workspace_min_m} must be below max {self.workspace_max_m}"
+            )
+        for name, value in self.__dict__.items():
+            if name.startswith("workspace"):
+                continue
+            if not (isinstance(value, (int, float)) and value > 0 and math.isfinite(value)):
+                raise ValueError(f"safety limit {name} must be a positive number, got {value!r}")
+
+
+class TrajectoryRejected(ValueError):
+    """A trajectory violates a limit; names the limit, the point index and the value."""
+
+    def __init__(self, limit: str, index: int, value: float, bound: float | str):
+        self.limit = limit
+        self.index = index
+        self.value = value
+        self.bound = bound
+        super().__init__(f"trajectory rejected: {limit} = {value:.6g} at point {index} (limit {bound})")
+
+
+def _rotations_valid(r: np.ndarray, tol: float = 1e-3) -> np.ndarray:
+    """Per point: R is orthonormal with det +1 (float32 on the wire, hence tol)."""
+    rtr = np.einsum("nji,njk->nik", r, r)
+    orth = np.abs(rtr - np.eye(3)).max(axis=(1, 2)) < tol
+    return orth & (np.linalg.det(r) > 0)
+
+
+def _first_beyond(values: np.ndarray, bound: float) -> int | None:
+    bad = np.flatnonzero(values > bound)
+    return int(bad[0]) if bad.size else None
+
+
+def check_trajectory(points: np.ndarray, limits: SafetyLimits, start_frame=None) -> None:
+    """Raise TrajectoryRejected unless every point of ``points`` (SETPOINT_DTYPE)
+    is within ``limits``: finite values, increasing time, valid rotations,
+    workspace box, speed, angular speed, acceleration, force, torque,
+    stiffness and damping ranges; and, with ``start_frame`` (12 floats, the
+    current pose), a first point within max_start_offset_m of it.
+    """
+    points = np.atleast_1d(points)
+    n = len(points)
+    if n == 0:
+        raise TrajectoryRejected("point count", 0, 0, "at least 1")
+    for name in ("t_s", "cart_pos", "tcp_ft", "cart_stiffness", "cart_damping"):
+        finite = np.isfinite(points[name]).reshape(n, -1).all(axis=1)
+        if not finite.all():
+            i = int(np.flatnonzero(~finite)[0])
+            raise TrajectoryRejected(f"finite {name}", i, float("nan"), "finite numbers")
+    t = points["t_s"].astype(float)
+    if n > 1:
+        not_increasing = np.flatnonzero(np.diff(t) <= 0)
+        if not_increasing.size:
+            i = int(not_increasing[0]) + 1
+            raise TrajectoryRejected("increasing time t_s", i, float(t[i]), f"> {t[i - 1]:.6g} s")
+    frames = points["cart_pos"].reshape(n, 3, 4).astype(float)
+    pos = frames[:, :, 3]
+    rot = frames[:, :, :3]
+    valid = _rotations_valid(rot)
+    if not valid.all():
+        i = int(np.flatnonzero(~valid)[0])
+        raise TrajectoryRejected("rotation matrix", i, float(np.linalg.det(rot[i])), "orthonormal, det +1")
+    lo = np.asarray(limits.workspace_min_m)
+    hi = np.asarray(limits.workspace_max_m)
+    for axis, name in enumerate("xyz"):
+        below = np.flatnonzero(pos[:, axis] < lo[axis])
+        if below.size:
+            i = int(below[0])
+            raise TrajectoryRejected(f"workspace {name} min", i, float(pos[i, axis]), f"{lo[axis]} m")
+        above = np.flatnonzero(pos[:, axis] > hi[axis])
+        if above.size:
+            i = int(above[0])
+            raise TrajectoryRejected(f"workspace {name} max", i, float(pos[i, axis]), f"{hi[axis]} m")
+    if start_frame is not None:
+        offset = float(np.linalg.norm(pos[0] - np.asarray(start_frame, dtype=float).reshape(3, 4)[:, 3]))
+        if offset > limits.max_start_offset_m:
+            raise TrajectoryRejected("start offset", 0, offset, f"{limits.max_start_offset_m} m")
+    if n > 1:
+        dt = np.diff(t)
+        vel = np.diff(pos, axis=0) / dt[:, None]
+        speed = np.linalg.norm(vel, axis=1)
+        i = _first_beyond(speed, limits.max_speed_m_s)
+        if i is not None:
+            raise TrajectoryRejected("max speed", i + 1, float(speed[i]), f"{limits.max_speed_m_s} m/s")
+        rel = np.einsum("nji,njk->nik", rot[:-1], rot[1:])
+        cos_angle = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+        ang_speed = np.arccos(cos_angle) / dt
+        i = _first_beyond(ang_speed, limits.max_angular_speed_rad_s)
+        if i is not None:
+            raise TrajectoryRejected(
+                "max angular speed", i + 1, float(ang_speed[i]), f"{limits.max_angular_speed_rad_s} rad/s"
+            )
+        if n > 2:
+            # central differences of the piecewise-constant velocities
+            t_mid = 0.5 * (t[1:] + t[:-1])
+            acc = np.diff(vel, axis=0) / np.diff(t_mid)[:, None]
+            acc_norm = np.linalg.norm(acc, axis=1)
+            i = _first_beyond(acc_norm, limits.max_acceleration_m_s2)
+            if i is not None:
+                raise TrajectoryRejected(
+                    "max acceleration", i + 1, float(acc_norm[i]), f"{limits.max_acceleration_m_s2} m/s^2"
+                )
+    ft = points["tcp_ft"].astype(float)
+    force = np.linalg.norm(ft[:, :3], axis=1)
+    i = _first_beyond(force, limits.max_force_n)
+    if i is not None:
+        raise TrajectoryRejected("max force", i, float(force[i]), f"{limits.max_force_n} N")
+    torque = np.abs(ft[:, 3:]).max(axis=1)
+    i = _first_beyond(torque, limits.max_torque_nm)
+    if i is not None:
+        raise TrajectoryRejected("max torque", i, float(torque[i]), f"{limits.max_torque_nm} Nm")
+    stiff = points["cart_stiffness"].astype(float)
+    damp = points["cart_damping"].astype(float)
+    for values, name, bound in (
+        (stiff[:, :3], "translational stiffness", limits.max_translational_stiffness_n_m),
+        (stiff[:, 3:], "rotational stiffness", limits.max_rotational_stiffness_nm_rad),
+        (damp, "damping", limits.max_damping),
+    ):
+        neg = np.flatnonzero((values < 0).any(axis=1))
+        if neg.size:
+            i = int(neg[0])
+            raise TrajectoryRejected(f"{name} min", i, float(values[i].min()), ">= 0")
+        i = _first_beyond(values.max(axis=1), bound)
+        if i is not None:
+            raise TrajectoryRejected(f"max {name}", i, float(values[i].max()), bound)
+
+
+# Per-cycle guards -----------------------------------------------------------
+
+STEP_TRANSLATION = 0x1
+STEP_ROTATION = 0x2
+
+
+class StepLimiter:
+    """Moves a setpoint frame toward a target by at most max_step_m and
+    max_step_rad per call, so a far target is approached on a ramp, never
+    in a jump. Work arrays are preallocated."""
+
+    def __init__(self, max_step_m: float, max_step_rad: float):
+        self.max_step_m = float(max_step_m)
+        self.max_step_rad = float(max_step_rad)
+        self._cos_max = math.cos(self.max_step_rad)
+        self._delta = np.zeros(3)
+        self._prod = np.zeros((3, 3))
+
+    def step(self, current: np.ndarray, target: np.ndarray) -> int:
+        """Advance ``current`` (12 float64, modified in place) toward
+        ``target`` (12 floats). Returns STEP_* bits for what was clamped."""
+        clamped = 0
+        cur = current.reshape(3, 4)
+        tgt = target.reshape(3, 4)
+        delta = self._delta
+        np.subtract(tgt[:, 3], cur[:, 3], out=delta)
+        dist = math.sqrt(float(np.dot(delta, delta)))
+        if dist > self.max_step_m:
+            delta *= self.max_step_m / dist
+            clamped |= STEP_TRANSLATION
+        cur[:, 3] += delta
+        # trace(R_cur^T R_tgt) is the elementwise product sum
+        np.multiply(cur[:, :3], tgt[:, :3], out=self._prod)
+        cos_angle = (float(self._prod.sum()) - 1.0) * 0.5
+        if cos_angle < self._cos_max:
+            self._rotate_toward(cur, tgt, min(max(cos_angle, -1.0), 1.0))
+            clamped |= STEP_ROTATION
+        else:
+            cur[:, :3] = tgt[:, :3]
+        return clamped
+
+    def _rotate_toward(self, cur: np.ndarray, tgt: np.ndarray, cos_angle: float) -> None:
+        r_cur = cur[:, :3].copy()
+        rel = r_cur.T @ tgt[:, :3]
+        angle = math.acos(cos_angle)
+        axis = np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]])
+        norm = float(np.linalg.norm(axis))
+        if norm < 1e-9:
+            # angle near pi: the axis is the eigenvector of rel for eigenvalue 1
+            w, v = np.linalg.eigh(0.5 * (rel + rel.T))
+            axis = v[:, int(np.argmax(w))]
+        else:
+            axis /= norm
+        step = min(self.max_step_rad, angle)
+        k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+        r_step = np.eye(3) + math.sin(step) * k + (1.0 - math.cos(step)) * (k @ k)
+        cur[:, :3] = r_cur @ r_step
+
+
+def clamp_to_workspace(frame: np.ndarray, limits: SafetyLimits) -> bool:
+    """Clip the position of ``frame`` (12 floats, in place) into the box; True if it moved."""
+    moved = False
+    for axis, col in enumerate((3, 7, 11)):
+        value = frame[col]
+        lo = limits.workspace_min_m[axis]
+        hi = limits.workspace_max_m[axis]
+        if value < lo:
+            frame[col] = lo
+            moved = True
+        elif value > hi:
+            frame[col] = hi
+            moved = True
+    return moved
+
+
+def clamp_wrench(wrench: np.ndarray, limits: SafetyLimits) -> bool:
+    """Limit a commanded FRI wrench (6 floats, in place): force norm to
+    max_force_n, each torque to max_torque_nm. True if anything was clamped."""
+    fx, fy, fz = float(wrench[0]), float(wrench[1]), float(wrench[2])
+    clamped = False
+    force = math.sqrt(fx * fx + fy * fy + fz * fz)
+    if force > limits.max_force_n:
+        wrench[:3] *= limits.max_force_n / force
+        clamped = True
+    for i in (3, 4, 5):
+        t = float(wrench[i])
+        if t > limits.max_torque_nm:
+            wrench[i] = limits.max_torque_nm
+            clamped = True
+        elif t < -limits.max_torque_nm:
+            wrench[i] = -limits.max_torque_nm
+            clamped = True
+    return clamped
+
+
+def force_beyond_stop(est_ext_tcp_ft, limits: SafetyLimits) -> bool:
+    """True when the measured external force norm exceeds stop_force_n."""
+    fx, fy, fz = float(est_ext_tcp_ft[0]), float(est_ext_tcp_ft[1]), float(est_ext_tcp_ft[2])
+    return fx * fx + fy * fy + fz * fz > limits.stop_force_n * limits.stop_force_n

@@ -1,0 +1,71 @@
+"""Configuration validation and the CLI's handling of user mistakes."""
+import subprocess
+import sys
+
+import pytest
+
+from appliance.cli import main
+from appliance.config import ConfigError, load_config
+
+
+def test_defaults_need_no_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    config = load_config()
+    assert config.robot.hardware == "emulator"
+    assert config.panel.host == "127.0.0.1"
+    assert config.robot.listen_host == "127.0.0.1"
+
+
+def test_a_file_overrides_a_subset(tmp_path):
+    path = tmp_path / "appliance.toml"
+    path.write_text('[robot]\ncycle_ms = 2.0\n[sensor]\nbase_id = 0x21\n')
+    config = load_config(path)
+    assert config.robot.cycle_ms == 2.0 and config.sensor.base_id == 0x21
+    assert config.robot.listen_port == 49938
+
+
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        ("[robot]\nhardwre = 'krc'\n", "unknown setting \\[robot\\] hardwre"),
+        ("[robots]\n", "unknown section \\[robots\\]"),
+        ("[robot]\ncycle_ms = 'fast'\n", "cycle_ms must be float"),
+        ("[robot]\ncycle_ms = 0.5\n", "cycle_ms must be 1..100"),
+        ("[robot]\nlisten_port = 70000\n", "listen_port must be a port"),
+        ("[robot]\nhardware = 'ur5'\n", "robot.hardware must be one of"),
+        ("[limits]\nmax_force_n = -1.0\n", "max_force_n must be a positive number"),
+        ("[limits]\nworkspace_min_m = [0, 0, 2]\n", "workspace box is empty"),
+        ("[limits]\nmax_forse_n = 1.0\n", "unknown setting \\[limits\\] max_forse_n"),
+        ("[panel]\nrequire_token = 1\n", "require_token must be bool"),
+        ("robot = [", "not valid TOML"),
+    ],
+)
+def test_bad_files_are_refused_naming_the_key(tmp_path, text, message):
+    path = tmp_path / "appliance.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        load_config(path)
+
+
+def test_missing_config_file_is_a_clear_error(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_cli_reports_user_errors_in_one_line_without_traceback(tmp_path):
+    bad = tmp_path / "appliance.toml"
+    bad.write_text("[robot]\nhardwre = 1\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "appliance", "--config", str(bad), "link", "--duration", "0.1"],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert "unknown setting [robot] hardwre" in proc.stderr
+
+
+def test_cli_lists_its_subcommands(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    assert "COMMAND" in out
