@@ -1,0 +1,112 @@
+"""Benchmark of the emulated KRC: send jitter in real time, lockstep throughput.
+
+    .venv/bin/python bench/bench_emulator.py [--seconds 10]
+
+The emulator runs in its own process (as under `appliance serve`); this
+process is a minimal FRI remote that answers every measurement at once,
+mirroring the current command. Prints ``BENCH <name> <value> <unit>`` lines.
+"""
+from __future__ import annotations
+
+import argparse
+import socket
+import time
+from time import perf_counter
+
+from drivers.fri.codec import (
+    FLAGS_FOR_CONTROL,
+    ControlMode,
+    decode_measurement,
+    encode,
+    mirror_current_command,
+    new_command,
+    next_seq,
+)
+from sim.arm_physics import ArmPhysics
+from sim.control import EmulatorControl
+from sim.emulator import EmulatorConfig, EmulatorProcess
+from sim.krc import Krc
+
+
+def answer_for(sock: socket.socket, seconds: float) -> int:
+    cmd = new_command()
+    seq = 0
+    n = 0
+    end = perf_counter() + seconds
+    while perf_counter() < end:
+        try:
+            data, addr = sock.recvfrom(4096)
+        except socket.timeout:
+            continue
+        msr = decode_measurement(data)
+        seq = next_seq(seq)
+        cmd["send_seq"] = seq
+        cmd["refl_seq"] = msr["send_seq"]
+        mirror_current_command(msr, cmd)
+        cmd["cmd_flags"] = int(FLAGS_FOR_CONTROL[ControlMode(int(msr["control"]))])
+        sock.sendto(encode(cmd), addr)
+        n += 1
+    return n
+
+
+def run_emulator(lockstep: bool, seconds: float) -> tuple[dict, dict, int]:
+    """Stats snapshots before and after ``seconds`` of answering, and the cycles answered."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(0.2)
+    config = EmulatorConfig(remote=sock.getsockname(), control_port=0, lockstep=lockstep)
+    emu = EmulatorProcess(config).start()
+    try:
+        with EmulatorControl(port=emu.control_address[1]) as control:
+            answer_for(sock, 0.5)  # warm-up: imports, caches, quality window
+            before = control.stats()
+            answered = answer_for(sock, seconds)
+            after = control.stats()
+    finally:
+        emu.stop()
+        sock.close()
+    return before, after, answered
+
+
+def physics_alone(seconds: float) -> float:
+    """KRC cycles (physics step + measurement fill + grading) per wall second, no sockets."""
+    krc = Krc(ArmPhysics(scene="planing"))
+    krc.fri_open()
+    n = 0
+    t0 = perf_counter()
+    while perf_counter() - t0 < seconds:
+        krc.advance(perf_counter())
+        n += 1
+    return n / (perf_counter() - t0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0, help="length of each timed run")
+    args = parser.parse_args()
+
+    before, rt, _ = run_emulator(lockstep=False, seconds=args.seconds)
+    jitter = rt["send_jitter"]  # the last 65536 cycles, warm-up included
+    print(f"BENCH emulator_send_jitter_p50 {jitter['p50_us']:.1f} us")
+    print(f"BENCH emulator_send_jitter_p99 {jitter['p99_us']:.1f} us")
+    print(f"BENCH emulator_send_jitter_p999 {jitter['p999_us']:.1f} us")
+    print(f"BENCH emulator_send_jitter_max {jitter['max_us']:.1f} us")
+    print(f"BENCH emulator_overruns {rt['overruns'] - before['overruns']} cycles")
+    print(f"BENCH emulator_step_time_p50 {rt['step_time']['p50_us']:.1f} us")
+    print(f"BENCH emulator_step_time_p99 {rt['step_time']['p99_us']:.1f} us")
+    print(f"BENCH emulator_realtime_misses {rt['link']['miss_counter'] - before['link']['miss_counter']} cycles")
+    print(f"BENCH emulator_realtime_rate {(rt['cycles'] - before['cycles']) / args.seconds:.1f} cycles/s")
+
+    time.sleep(0.2)
+    before, ls, answered = run_emulator(lockstep=True, seconds=args.seconds)
+    cycles = ls["cycles"] - before["cycles"]
+    print(f"BENCH emulator_lockstep_cycles_per_s {cycles / args.seconds:.1f} cycles/s")
+    print(f"BENCH emulator_lockstep_realtime_factor {cycles * 0.001 / args.seconds:.2f} x")
+    print(f"BENCH emulator_lockstep_timeouts {ls['lockstep_timeouts'] - before['lockstep_timeouts']} cycles")
+
+    rate = physics_alone(min(args.seconds, 5.0))
+    print(f"BENCH emulator_krc_cycle_realtime_factor {rate / 1000.0:.2f} x")  # 1 ms simulated per cycle
+
+
+if __name__ == "__main__":
+    main()

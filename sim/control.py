@@ -1,0 +1,176 @@
+"""The emulator's control channel: JSON over UDP on 127.0.0.1 only.
+
+Tests, the panel and a scripted demonstrator in another process use it to
+push the emulated arm, read the true simulated state and inject link faults.
+One request datagram, one reply datagram:
+
+    request  {"id": 7, "op": "push", "site": "handle", "force_n": [0, 0, -5], "torque_nm": [0, 0, 0]}
+    reply    {"id": 7, "ok": true, "result": null}
+    error    {"id": 7, "ok": false, "error": "message naming the problem"}
+
+Operations (served by sim/emulator.py): ping, push, clear_push, truth,
+set_fault, set_power, stats, shutdown.
+
+``ControlServer`` never blocks: the emulator's cycle loop polls it between
+FRI datagrams, so the channel needs no thread and no lock.
+"""
+from __future__ import annotations
+
+import json
+import socket
+import time
+from typing import Any, Callable
+
+LOOPBACK = "127.0.0.1"
+DEFAULT_CONTROL_PORT = 49950
+MAX_DATAGRAM = 65507
+
+
+class EmulatorControlError(RuntimeError):
+    """A control request failed (no reply, or the emulator refused it)."""
+
+
+class ControlRequestError(ValueError):
+    """A handler's complaint about a request; its message goes back to the client."""
+
+
+Handler = Callable[[dict], Any]
+
+
+class ControlServer:
+    """Non-blocking JSON request/reply socket bound to 127.0.0.1:port (0 = any free)."""
+
+    def __init__(self, port: int = DEFAULT_CONTROL_PORT):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind((LOOPBACK, port))
+        except OSError as exc:
+            self.sock.close()
+            raise EmulatorControlError(f"cannot bind the control channel to {LOOPBACK}:{port}: {exc}") from None
+        self.sock.setblocking(False)
+        self.requests = 0
+        self.bad_requests = 0
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self.sock.getsockname()
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def poll(self, handler: Handler) -> int:
+        """Serve every waiting request with ``handler``; returns how many."""
+        n = 0
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return n
+            except OSError:
+                return n
+            n += 1
+            self.requests += 1
+            self._reply(addr, self._serve(data, handler))
+
+    def _serve(self, data: bytes, handler: Handler) -> dict:
+        try:
+            request = json.loads(data)
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            self.bad_requests += 1
+            return {"id": None, "ok": False, "error": f"request is not JSON: {exc}"}
+        if not isinstance(request, dict) or not isinstance(request.get("op"), str):
+            self.bad_requests += 1
+            return {"id": None, "ok": False, "error": 'request must be a JSON object with a string "op"'}
+        rid = request.get("id")
+        try:
+            return {"id": rid, "ok": True, "result": handler(request)}
+        except (ControlRequestError, ValueError, KeyError, TypeError) as exc:
+            # a bad request must never stop the emulator's cycle loop
+            self.bad_requests += 1
+            return {"id": rid, "ok": False, "error": f"{type(exc).__name__}: {exc}"}
+
+    def _reply(self, addr, reply: dict) -> None:
+        try:
+            self.sock.sendto(json.dumps(reply).encode(), addr)
+        except OSError:
+            pass  # the client went away; nothing to tell
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class EmulatorControl:
+    """Client of an emulator's control channel (loopback only)."""
+
+    def __init__(self, host: str = LOOPBACK, port: int = DEFAULT_CONTROL_PORT, timeout_s: float = 1.0, retries: int = 2):
+        if host not in (LOOPBACK, "localhost"):
+            raise EmulatorControlError(f"the emulator control channel is loopback only, not {host!r}")
+        self.address = (LOOPBACK, int(port))
+        self.timeout_s = timeout_s
+        self.retries = retries
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.bind((LOOPBACK, 0))
+        self._next_id = 0
+
+    def call(self, op: str, **args) -> Any:
+        """Send one request and return its result; raises EmulatorControlError."""
+        self._next_id += 1
+        rid = self._next_id
+        payload = json.dumps({"id": rid, "op": op, **args}).encode()
+        for _ in range(self.retries + 1):
+            self._sock.sendto(payload, self.address)
+            deadline = time.monotonic() + self.timeout_s
+            while (left := deadline - time.monotonic()) > 0:
+                self._sock.settimeout(left)
+                try:
+                    data = self._sock.recv(MAX_DATAGRAM)
+                except socket.timeout:
+                    break
+                except ConnectionRefusedError:
+                    raise EmulatorControlError(f"no emulator control channel at {self.address[0]}:{self.address[1]}") from None
+                reply = json.loads(data)
+                if reply.get("id") != rid:
+                    continue  # a late reply to an earlier, retried request
+                if not reply.get("ok"):
+                    raise EmulatorControlError(f"emulator refused {op}: {reply.get('error')}")
+                return reply.get("result")
+        raise EmulatorControlError(
+            f"no reply from the emulator control channel at {self.address[0]}:{self.address[1]} to {op}"
+        )
+
+    def ping(self) -> dict:
+        return self.call("ping")
+
+    def push(self, site: str, force_n, torque_nm=(0.0, 0.0, 0.0)) -> None:
+        """Apply an external wrench (N, Nm, world frame) at a model site until cleared."""
+        self.call("push", site=site, force_n=[float(v) for v in force_n], torque_nm=[float(v) for v in torque_nm])
+
+    def clear_push(self) -> None:
+        self.call("clear_push")
+
+    def truth(self) -> dict:
+        """The true simulated state: q_rad, tcp_pose (4x4), contact_normal_force_n,
+        sensor_wrench, plus the KRC's state, quality, control, error, warning."""
+        return self.call("truth")
+
+    def set_fault(self, path: str = "both", **settings) -> dict:
+        """Set faults on "msr", "cmd" or "both" paths (FaultConfig fields, e.g. loss_pct=10, seed=1)."""
+        return self.call("set_fault", path=path, **settings)
+
+    def set_power(self, on: bool) -> None:
+        self.call("set_power", on=bool(on))
+
+    def stats(self) -> dict:
+        return self.call("stats")
+
+    def shutdown(self) -> None:
+        self.call("shutdown")
+
+    def close(self) -> None:
+        self._sock.close()
+
+    def __enter__(self) -> "EmulatorControl":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
