@@ -15,6 +15,7 @@ from pathlib import Path
 
 from appliance.config import Config
 from appliance.errors import UserError
+from drivers.ati.connect import FtConnection
 from drivers.fri.link import LinkConfig, LinkError
 from drivers.fri.process import LinkClient, LinkCommandError, LinkProcess
 from drivers.types import LinkMode
@@ -63,7 +64,12 @@ class Appliance:
                     )
                 ).start(timeout_s)
             self.link = LinkProcess(
-                LinkConfig(listen_host=robot.listen_host, listen_port=listen_port, limits=self.config.limits),
+                LinkConfig(
+                    listen_host=robot.listen_host,
+                    listen_port=listen_port,
+                    limits=self.config.limits,
+                    ft=self._ft_connection(),
+                ),
                 rt_priority=self.rt_priority,
             ).start(timeout_s)
             self.client = self.link.client()
@@ -76,6 +82,20 @@ class Appliance:
                 raise UserError(str(exc)) from None
             raise
         return self
+
+    def _ft_connection(self) -> FtConnection | None:
+        sensor = self.config.sensor
+        if sensor.protocol == "none":
+            return None
+        if self.emulator is not None:
+            if self.emulator.ft_address is None:
+                return None
+            host, port = self.emulator.ft_address
+            return FtConnection(protocol="netcanoem", interface="socketcand", channel="can0", host=host, port=port)
+        return FtConnection(
+            protocol=sensor.protocol, interface=sensor.interface, channel=sensor.channel,
+            host=sensor.host, port=sensor.port or None, base_id=sensor.base_id,
+        )
 
     def wait_connected(self, timeout_s: float = 10.0) -> None:
         """Wait until measurements arrive and the KRC is in CMD."""

@@ -65,6 +65,8 @@ class EmulatorConfig:
     lockstep_timeout_s: float = 0.05
     lockstep_spin_s: float = 0.001  # poll for the answer this long before sleeping in select()
     control_port: int | None = DEFAULT_CONTROL_PORT  # None: no control channel; 0: any free
+    ft_port: int | None = 0  # emulated ATI NETCANOEM behind socketcand on 127.0.0.1; None: no sensor
+    ft_seed: int = 0  # the emulated sensor's noise
     duration_s: float | None = None
     spin_s: float = 0.0003  # spin this long before each tick (select() oversleeps)
     msr_faults: FaultConfig = field(default_factory=FaultConfig)
@@ -155,6 +157,14 @@ def _vector(value, n: int, name: str) -> list[float]:
     return out
 
 
+def _start_ft_device(config: EmulatorConfig, wrench_source):
+    from sim.ati_device import EmulatedNetCanOem
+    from sim.socketcand_server import SocketcandServer
+
+    device = EmulatedNetCanOem(None, wrench_source, seed=config.ft_seed)
+    return SocketcandServer(device.handle, port=config.ft_port).start()
+
+
 class Emulator:
     """One emulated KRC bound to 127.0.0.1; ``run()`` until stopped."""
 
@@ -183,6 +193,16 @@ class Emulator:
             except Exception:
                 self.fri_sock.close()
                 raise
+        self._ft_truth = self.physics.sensor_wrench() if config.ft_port is not None else None
+        self.ft_server = None
+        if config.ft_port is not None:
+            try:
+                self.ft_server = _start_ft_device(config, lambda: self._ft_truth)
+            except Exception:
+                self.fri_sock.close()
+                if self.control:
+                    self.control.close()
+                raise
         self._fds = [self.fri_sock] + ([self.control.sock] if self.control else [])
         self._rxbuf = bytearray(4096)
         self._rxview = memoryview(self._rxbuf)
@@ -205,6 +225,11 @@ class Emulator:
     @property
     def control_address(self) -> tuple[str, int] | None:
         return self.control.address if self.control else None
+
+    @property
+    def ft_address(self) -> tuple[str, int] | None:
+        """The emulated F/T sensor's socketcand server (python-can interface "socketcand")."""
+        return (LOOPBACK, self.ft_server.port) if self.ft_server else None
 
     def request_stop(self) -> None:
         self._stop_requested = True
@@ -311,6 +336,10 @@ class Emulator:
     def _advance(self) -> bytes:
         t0 = perf_counter()
         wire = self.krc.advance(t0)
+        if self._ft_truth is not None:
+            # A fresh array each cycle: the sensor's server thread reads it
+            # while the next step runs, and never sees a half-written one.
+            self._ft_truth = self.physics.sensor_wrench()
         self.step_time.add(perf_counter() - t0)
         return wire
 
@@ -460,6 +489,8 @@ class Emulator:
         self.fri_sock.close()
         if self.control:
             self.control.close()
+        if self.ft_server:
+            self.ft_server.stop()
 
     def __enter__(self) -> "Emulator":
         return self
@@ -480,7 +511,7 @@ def _process_main(config: EmulatorConfig, physics_factory, conn, stop_event) -> 
         conn.close()
         return
     with emulator:
-        conn.send(("ready", emulator.fri_address, emulator.control_address))
+        conn.send(("ready", emulator.fri_address, emulator.control_address, emulator.ft_address))
         try:
             emulator.run(stop_event.is_set)
         except KeyboardInterrupt:
@@ -508,6 +539,7 @@ class EmulatorProcess:
         self._child_conn = child_conn
         self.fri_address: tuple[str, int] | None = None
         self.control_address: tuple[str, int] | None = None
+        self.ft_address: tuple[str, int] | None = None
         self.final_stats: dict | None = None
 
     def start(self, timeout_s: float = 30.0) -> "EmulatorProcess":
@@ -524,7 +556,7 @@ class EmulatorProcess:
         if message[0] == "error":
             self._process.join(5)
             raise EmulatorError(f"the emulator failed to start: {message[1]}")
-        _, self.fri_address, self.control_address = message
+        _, self.fri_address, self.control_address, self.ft_address = message
         return self
 
     @property
@@ -585,6 +617,8 @@ def add_emulator_arguments(parser: argparse.ArgumentParser) -> None:
                         help="in lockstep, send the next measurement after this long without an answer (default 50)")
     parser.add_argument("--control-port", type=int, default=DEFAULT_CONTROL_PORT, metavar="P",
                         help=f"JSON control channel on 127.0.0.1 (default {DEFAULT_CONTROL_PORT}; 0: any free; -1: off)")
+    parser.add_argument("--ft-port", type=int, default=29536, metavar="P",
+                        help="emulated ATI F/T sensor: socketcand server on 127.0.0.1 (default 29536; 0: any free; -1: off)")
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
     parser.add_argument("--stats-json", default=None, metavar="FILE", help="write the run's statistics here at exit")
     for path, what in (("msr", "measurement (KRC -> remote)"), ("cmd", "command (remote -> KRC)")):
@@ -619,6 +653,7 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
             lockstep=args.lockstep,
             lockstep_timeout_s=args.lockstep_timeout_ms / 1000.0,
             control_port=None if args.control_port < 0 else args.control_port,
+            ft_port=None if args.ft_port < 0 else args.ft_port,
             duration_s=args.duration,
             msr_faults=faults("msr", args.fault_seed),
             cmd_faults=faults("cmd", args.fault_seed + 1),
@@ -643,7 +678,8 @@ def run_from_args(args: argparse.Namespace, out=sys.stdout) -> int:
             f"emulator: KRC at {emulator.fri_address[0]}:{emulator.fri_address[1]} sending to "
             f"{config.remote[0]}:{config.remote[1]} every {config.cycle_ms:g} ms"
             f"{' (lockstep)' if config.lockstep else ''}; control channel "
-            f"{f'{control[0]}:{control[1]}' if control else 'off'}; Ctrl-C stops",
+            f"{f'{control[0]}:{control[1]}' if control else 'off'}; F/T sensor (socketcand) "
+            f"{f'{emulator.ft_address[0]}:{emulator.ft_address[1]}' if emulator.ft_address else 'off'}; Ctrl-C stops",
             file=out,
             flush=True,
         )

@@ -16,16 +16,11 @@ import sys
 import time
 
 from drivers.ati import netcanoem_codec
-from drivers.ati.bus import SOCKETCAND_DEFAULT_PORT, open_can_bus
+from drivers.ati.bus import SOCKETCAND_DEFAULT_PORT
+from drivers.ati.connect import PROTOCOLS, FtConnection, open_sensor
 from drivers.ati.errors import FtConfigError, FtError, FtTimeoutError
-from drivers.ati.netcanoem import NetCanOemSensor
-from drivers.ati.netft_can import NetFtCanSensor
-from drivers.ati.netft_can_codec import NetFtCanLayout
-from drivers.ati.rdt import RdtSensor
 from drivers.ati.rdt_codec import RDT_PORT
-from drivers.ati.sensor import MINI45_SI_145_5_RANGE, DeviceInfo, FtSample, FtSensor
-
-PROTOCOLS = ("netcanoem", "netft-can", "rdt")
+from drivers.ati.sensor import DeviceInfo, FtSample, FtSensor
 EXIT_OK, EXIT_ERROR, EXIT_NO_ANSWER, EXIT_USAGE = 0, 1, 2, 2
 
 
@@ -68,24 +63,11 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _open_sensor(args: argparse.Namespace) -> FtSensor:
-    rated = MINI45_SI_145_5_RANGE
-    if args.protocol == "rdt":
-        options = {k: v for k, v in (("counts_per_force", args.counts_per_force),
-                                     ("counts_per_torque", args.counts_per_torque)) if v is not None}
-        return RdtSensor(args.host, args.port or RDT_PORT, connect_timeout_s=args.timeout_s,
-                         rated_range=rated, **options)
-    bus = open_can_bus(args.interface, args.channel, host=args.host, port=args.port or SOCKETCAND_DEFAULT_PORT,
-                       bitrate=args.bitrate, probe_timeout_s=args.timeout_s)
-    try:
-        if args.protocol == "netcanoem":
-            return NetCanOemSensor(bus, args.base_id, connect_timeout_s=args.timeout_s, rated_range=rated)
-        default = NetFtCanLayout()
-        layout = NetFtCanLayout(counts_per_force=args.counts_per_force or default.counts_per_force,
-                                counts_per_torque=args.counts_per_torque or default.counts_per_torque)
-        return NetFtCanSensor(bus, args.base_id, layout=layout, connect_timeout_s=args.timeout_s, rated_range=rated)
-    except FtError:
-        bus.shutdown()
-        raise
+    return open_sensor(FtConnection(
+        protocol=args.protocol, interface=args.interface, channel=args.channel, host=args.host, port=args.port,
+        base_id=args.base_id, bitrate=args.bitrate, timeout_s=args.timeout_s,
+        counts_per_force=args.counts_per_force, counts_per_torque=args.counts_per_torque,
+    ))
 
 
 def _status_notes(protocol: str, status: int) -> tuple[list[str], list[str]]:

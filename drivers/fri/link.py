@@ -34,6 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drivers.ati.connect import FtConnection
+from drivers.ati.errors import FtError
 from drivers.fri import codec
 from drivers.fri.codec import CMD_DTYPE, FLAGS_FOR_CONTROL, MSR_DTYPE, ControlMode, FriQuality, FriState, KrlStrategy
 from drivers.fri.handshake import KrlHandshake
@@ -122,6 +124,7 @@ class LinkConfig:
     recv_timeout_s: float = 0.005  # how often an idle link checks for link loss and controls
     kernel_timestamps: bool = True  # latency from the kernel's arrival stamp (SO_TIMESTAMPNS)
     rcvbuf_bytes: int = 0  # 0: the system default
+    ft: FtConnection | None = None  # the F/T sensor the link process opens and polls
 
     def __post_init__(self) -> None:
         if not 0 <= self.listen_port <= 65535:
@@ -141,8 +144,12 @@ class FriLink:
         sample_ring: ShmRing | None = None,
         setpoint_ring: ShmRing | None = None,
         stats_record=None,
+        ft_sensor=None,
     ):
+        """``ft_sensor``: a connected FtSensor (drivers.ati) polled once per
+        cycle after the answer is sent, or None."""
         self.config = config
+        self._ft = ft_sensor
         self.limits = config.limits
         self.handshake = config.handshake
         self.sample_ring = sample_ring
@@ -414,8 +421,9 @@ class FriLink:
             deadline = float(self._msr["desired_cmd_sample_time"]) or 0.001
         self.stats.record_cycle(latency, quality, deadline)
         flags |= self._sticky_flags
+        ft_sample = self._poll_ft() if self._ft is not None else None
         if self.sample_ring is not None:
-            self._publish(krc_seq, arrival, latency, flags)
+            self._publish(krc_seq, arrival, latency, flags, ft_sample)
         self.cycle += 1
 
     def _handshake(self, mode: LinkMode, state: int, quality: int) -> None:
@@ -514,7 +522,20 @@ class FriLink:
         self._setpoint[:] = self._m_msr_cart
         self._need_anchor = False
 
-    def _publish(self, krc_seq: int, arrival: float, latency: float, flags: int) -> None:
+    def _poll_ft(self):
+        """The F/T reply to last cycle's poll (or None), then the next poll.
+        After the FRI answer, so the sensor never delays it."""
+        try:
+            sample = self._ft.collect()
+            self._ft.request()
+        except (FtError, OSError):
+            self.stats.count(Counter.FT_ERRORS)
+            return None
+        if sample is None:
+            self.stats.count(Counter.FT_MISSING)
+        return sample
+
+    def _publish(self, krc_seq: int, arrival: float, latency: float, flags: int, ft_sample=None) -> None:
         ring = self.sample_ring
         s = ring.slot()
         m = self._msr
@@ -546,6 +567,14 @@ class FriLink:
         executing = self.mode == LinkMode.EXECUTE
         s["trajectory_id"] = ex.trajectory_id if executing else 0
         s["trajectory_index"] = ex.index if executing else 0
-        s["ft_valid"] = 0
+        if ft_sample is None:
+            s["ft_valid"] = 0
+        else:
+            s["ft_valid"] = 1
+            s["ft_saturated"] = ft_sample.saturated
+            s["ft_status"] = ft_sample.status
+            s["ft_counter"] = ft_sample.counter
+            s["ft_t_host_s"] = ft_sample.t_host_s
+            s["ft_wrench"] = ft_sample.wrench
         ring.commit()
 

@@ -32,6 +32,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drivers.ati.connect import open_sensor
+from drivers.ati.errors import FtError
 from drivers.fri.link import CONTROL_RESULT_TEXT, ControlResult, FriLink, LinkConfig, LinkError, TrajectoryState
 from drivers.fri.safety import SafetyLimits, check_trajectory
 from drivers.fri.stats import STATS_DTYPE, summarize
@@ -84,6 +86,9 @@ STATUS_DTYPE = np.dtype(
         ("control_ack_seq", "<u8"),
         ("control_result", "u1"),  # ControlResult of control_ack_seq
         ("error", "S240"),  # why the link stopped or could not start
+        ("ft_connected", "u1"),  # 1 when the configured F/T sensor answered at start
+        ("ft_serial", "S16"),
+        ("ft_error", "S160"),  # why the F/T sensor is not polled
         ("stats", STATS_DTYPE),
     ]
 )
@@ -189,6 +194,23 @@ class _LinkLoop:
         s["heartbeat_s"] = time.monotonic()
 
 
+def _open_ft_sensor(config: LinkConfig, status):
+    """Connect the configured F/T sensor; without it the link still runs
+    (the reason is in the status block's ft_error)."""
+    if config.ft is None:
+        return None
+    try:
+        sensor = open_sensor(config.ft)
+        info = sensor.connect()
+    except FtError as exc:
+        status["ft_error"] = f"F/T sensor unavailable: {exc}".encode()[:160]
+        print(f"fri link: warning: F/T sensor unavailable: {exc}", file=sys.stderr, flush=True)
+        return None
+    status["ft_connected"] = 1
+    status["ft_serial"] = str(info.serial).encode()[:16]
+    return sensor
+
+
 def _link_process_main(config: LinkConfig, handle: LinkHandle, rt_priority: int | None, cpus) -> None:
     status_ring = ShmRing(STATUS_DTYPE, name=handle.status_block)
     status = status_ring.records[0]
@@ -202,10 +224,15 @@ def _link_process_main(config: LinkConfig, handle: LinkHandle, rt_priority: int 
     status["cpu_affinity_mask"] = _cpu_mask(os.sched_getaffinity(0))
     if warning:
         print(f"fri link: warning: {warning}", file=sys.stderr, flush=True)
+    sensor = _open_ft_sensor(config, status)
     try:
-        link = FriLink(config, sample_ring=samples, setpoint_ring=setpoints, stats_record=status["stats"])
+        link = FriLink(
+            config, sample_ring=samples, setpoint_ring=setpoints, stats_record=status["stats"], ft_sensor=sensor
+        )
     except LinkError as exc:
         status["error"] = str(exc).encode()[:240]
+        if sensor is not None:
+            sensor.close()
         return
     status["port"] = link.address[1]
     loop = _LinkLoop(link, control, status)
@@ -220,6 +247,8 @@ def _link_process_main(config: LinkConfig, handle: LinkHandle, rt_priority: int 
     finally:
         status["running"] = 0
         link.close()
+        if sensor is not None:
+            sensor.close()
         for ring in (samples, setpoints, control):
             ring.close()
         status = None
@@ -333,6 +362,9 @@ class LinkStatus:
     heartbeat_s: float
     msr_cart_pos: np.ndarray
     error: str
+    ft_connected: bool
+    ft_serial: str
+    ft_error: str
     stats: dict
 
 
@@ -490,6 +522,9 @@ class LinkClient:
             heartbeat_s=float(s["heartbeat_s"]),
             msr_cart_pos=np.array(s["msr_cart_pos"]),
             error=s["error"].decode(errors="replace"),
+            ft_connected=bool(s["ft_connected"]),
+            ft_serial=s["ft_serial"].decode(errors="replace"),
+            ft_error=s["ft_error"].decode(errors="replace"),
             stats=summarize(s["stats"]),
         )
 

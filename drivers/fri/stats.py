@@ -30,6 +30,8 @@ class Counter(enum.IntEnum):
     WATCHDOG_HOLDS = 9  # execute streams that ran dry or stalled
     SEND_ERRORS = 10  # sendto failures
     ESTOPS = 11  # e-stop latches (commanded or force limit)
+    FT_MISSING = 12  # cycles without a fresh F/T sample (sensor configured)
+    FT_ERRORS = 13  # F/T transport failures while polling
 
 
 STATS_DTYPE = np.dtype(

@@ -1,0 +1,79 @@
+"""Export to a robomimic-style HDF5 file (``data.hdf5``).
+
+``data`` holds one group per episode, ``demo_0``, ``demo_1``, ... with
+``actions`` (N, 13), ``obs/*`` (eef_pos, eef_quat, ft_wrench_base,
+ft_wrench_sensor, krc_wrench, joint_pos, joint_torque), ``rewards`` and
+``dones`` (N,), ``timestamps`` (N,) and attribute ``num_samples``; ``data``
+carries ``total`` and ``env_args`` (JSON), and ``meta`` the calibration,
+compensation and policy metadata as JSON.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from recorder.export.common import (
+    ACTION_NAMES,
+    STATE_NAMES,
+    ExportEpisode,
+    Progress,
+    action_vector,
+    copy_calibration_files,
+    load_for_export,
+    no_progress,
+    prepare_out_dir,
+    provenance,
+)
+
+FILE_NAME = "data.hdf5"
+
+
+def write_hdf5(items: list[ExportEpisode], out_dir: Path, fps: int, progress: Progress = no_progress) -> Path:
+    prepare_out_dir(out_dir)
+    path = out_dir / FILE_NAME
+    side = provenance(items, fps)
+    side["calibration_files"] = copy_calibration_files(items, out_dir / "calibration")
+    with h5py.File(path, "w") as f:
+        data = f.create_group("data")
+        total = 0
+        for i, item in enumerate(items):
+            progress(i, len(items), f"writing demo_{i}")
+            ep = item.episode
+            n = len(ep)
+            demo = data.create_group(f"demo_{i}")
+            demo.attrs["num_samples"] = n
+            demo.attrs["task"] = item.task
+            demo.attrs["source_file"] = str(item.path)
+            demo.create_dataset("actions", data=action_vector(ep))
+            demo.create_dataset("timestamps", data=np.arange(n) / fps)
+            demo.create_dataset("rewards", data=np.zeros(n))
+            dones = np.zeros(n, dtype=np.int64)
+            dones[-1:] = 1
+            demo.create_dataset("dones", data=dones)
+            obs = demo.create_group("obs")
+            for name, values in (
+                ("eef_pos", ep.position_m),
+                ("eef_quat", ep.quaternion_xyzw),
+                ("ft_wrench_base", ep.wrench_ft_base),
+                ("ft_wrench_sensor", ep.wrench_ft_sensor),
+                ("krc_wrench", ep.wrench_krc),
+                ("joint_pos", ep.joint_position_rad),
+                ("joint_torque", ep.joint_torque_nm),
+            ):
+                obs.create_dataset(name, data=values)
+            total += n
+        data.attrs["total"] = total
+        data.attrs["env_args"] = json.dumps(
+            {"env_name": "skill-appliance", "type": "real_robot", "env_kwargs": {"fps": fps, "action_names": list(ACTION_NAMES), "state_names": list(STATE_NAMES)}}
+        )
+        f.create_dataset("meta", data=json.dumps(side, default=str))
+    progress(len(items), len(items), "done")
+    return path
+
+
+def export_hdf5(paths: list[Path], out_dir: Path, fps: int | None = None, progress: Progress = no_progress) -> Path:
+    items, fps = load_for_export(paths, fps, progress)
+    return write_hdf5(items, out_dir, fps, progress)
