@@ -13,12 +13,39 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
+from appliance.api import EpisodeInfo, LinkStatus, LiveState, Progress
 from appliance.config import Config
 from appliance.errors import UserError
+from appliance.store import SessionStore
+from calibration.errors import CalibrationError
+from calibration.store import latest_calibration
+from calibration.tare import retare_tool_load
 from drivers.ati.connect import FtConnection
-from drivers.fri.link import LinkConfig, LinkError
+from drivers.fri.codec import FriQuality, FriState
+from drivers.fri.link import LinkConfig, LinkError, TrajectoryState
 from drivers.fri.process import LinkClient, LinkCommandError, LinkProcess
+from drivers.fri.safety import TrajectoryRejected
+from drivers.fri.trajectory import path_length_m, peak_force_n
 from drivers.types import LinkMode
+from recorder.conversion import ToolLoadCompensator
+from recorder.reader import EpisodeReadError, load_episode
+from recorder.recorder import Recorder, RecordingError
+from recorder.recovery import recover_all
+
+
+def _episode_summary(path: str) -> tuple[float, float]:
+    """Duration (s) and peak compensated contact force (N) of a recorded episode."""
+    try:
+        ep = load_episode(path)
+    except (EpisodeReadError, OSError):
+        return 0.0, 0.0
+    if len(ep.t_s) == 0:
+        return 0.0, 0.0
+    wrench = ep.wrench_ft_base[ep.ft_valid.astype(bool)] if ep.ft_valid.any() else ep.wrench_krc
+    peak = float(np.linalg.norm(wrench[:, :3], axis=1).max()) if len(wrench) else 0.0
+    return float(ep.t_s[-1] - ep.t_s[0]), peak
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -40,6 +67,12 @@ class Appliance:
         self.emulator = None
         self.link: LinkProcess | None = None
         self.client: LinkClient | None = None
+        self.store: SessionStore | None = None
+        self.recorder: Recorder | None = None
+        self.recovered: list = []  # RecoveryReports of unfinished recordings found at start
+        self.calibration = None  # calibration.store.CalibrationRecord in use
+        self.ft_bias = np.zeros(6)  # host tare, sensor frame [fx fy fz tx ty tz] N / Nm
+        self.message = ""  # the last refusal or fault, for the operator
 
     @property
     def uses_emulator(self) -> bool:
@@ -73,6 +106,11 @@ class Appliance:
                 rt_priority=self.rt_priority,
             ).start(timeout_s)
             self.client = self.link.client()
+            self.data_dir.mkdir(parents=True, exist_ok=True)
+            self.store = SessionStore(self.data_dir)
+            self.recovered = recover_all(self.data_dir, self.store)
+            self.recorder = Recorder(self.data_dir, self.store, compensator=self._compensator())
+            self.load_calibration()
         except (LinkError, OSError) as exc:
             self.stop()
             raise UserError(f"cannot start the link on {robot.listen_host}:{listen_port}: {exc}") from None
@@ -131,7 +169,229 @@ class Appliance:
         except LinkCommandError as exc:
             raise UserError(str(exc)) from None
 
+    def load_calibration(self) -> None:
+        """Use the newest calibration file under data_dir/calibration (if any)."""
+        try:
+            self.calibration = latest_calibration(self.data_dir / "calibration")
+        except CalibrationError:
+            self.calibration = None
+            return
+        load = self.calibration.tool_load
+        self.ft_bias = np.concatenate([load.force_bias_n, load.torque_bias_nm])
+        if self.recorder is not None:
+            self.recorder.compensator = self._compensator()
+
+    def _compensator(self) -> ToolLoadCompensator:
+        if self.calibration is None:
+            return ToolLoadCompensator(bias=self.ft_bias.copy())
+        load = self.calibration.tool_load
+        return ToolLoadCompensator(
+            mass_kg=load.mass_kg,
+            com_sensor_m=load.com_sensor_m,
+            R_flange_sensor=self.calibration.frames.T_flange_sensor[:3, :3],
+            gravity_base_m_s2=load.gravity_base_mps2,
+            calibration_file=str(self.calibration.path),
+            bias=self.ft_bias.copy(),
+        )
+
+    def execute(self, points: np.ndarray, timeout_s: float | None = None) -> "LinkClient.status":
+        """Check and stream a trajectory, then wait until it ends. Raises
+        UserError naming the violated limit, or why the motion stopped early."""
+        try:
+            trajectory_id = self.client.execute(points)
+        except TrajectoryRejected as exc:
+            self.message = f"motion refused: {exc}"
+            raise UserError(self.message) from None
+        except LinkCommandError as exc:
+            self.message = f"motion refused: {exc}"
+            raise UserError(self.message) from None
+        duration = float(points["t_s"][-1]) if len(points) else 0.0
+        limit = timeout_s if timeout_s is not None else 10.0 + 20.0 * duration
+        try:
+            st = self.client.wait_until(
+                lambda s: s.trajectory_id == trajectory_id and s.trajectory_state != TrajectoryState.RUNNING,
+                limit,
+                "the trajectory to end",
+            )
+        except LinkCommandError as exc:
+            self.client.set_mode(LinkMode.HOLD)
+            raise UserError(f"motion did not finish: {exc}; the robot holds") from None
+        if st.trajectory_state != TrajectoryState.DONE:
+            self.message = f"motion stopped early ({st.trajectory_state.name.lower()}); the robot holds"
+            raise UserError(self.message)
+        return st
+
+    def preview(self, points: np.ndarray, description: str):
+        """What a motion will do, for the operator's confirmation."""
+        from appliance.api import MotionPreview
+
+        return MotionPreview(
+            description=description,
+            duration_s=float(points["t_s"][-1]) if len(points) else 0.0,
+            path_length_m=path_length_m(points),
+            peak_force_n=peak_force_n(points),
+        )
+
+    # --- F/T ---------------------------------------------------------------
+    def ft_samples(self, count: int) -> np.ndarray:
+        """The newest cycle samples that carry an F/T reading (up to ``count``)."""
+        recent = self.client.latest_samples(count * 4)
+        return recent[recent["ft_valid"] == 1][-count:]
+
+    def tare(self, window_samples: int = 500) -> np.ndarray:
+        """Host tare over the newest samples (tool unloaded, at rest): the
+        bias later recordings subtract; returns it (N, Nm)."""
+        if not self.client.status().ft_connected:
+            raise UserError(f"no F/T sensor to tare: {self.client.status().ft_error or 'none configured'}")
+        deadline = time.monotonic() + 5.0
+        samples = self.ft_samples(window_samples)
+        while len(samples) < window_samples and time.monotonic() < deadline:
+            time.sleep(0.05)
+            samples = self.ft_samples(window_samples)
+        if len(samples) < window_samples // 2:
+            raise UserError(f"tare needs {window_samples} F/T samples, only {len(samples)} arrived in 5 s")
+        mean = samples["ft_wrench"].mean(axis=0)
+        if self.calibration is None:
+            # Without a tool-load fit the tool's weight is part of the bias:
+            # right only near this orientation.
+            self.ft_bias = mean
+        else:
+            R_base_msr = samples["msr_cart_pos"][-1].reshape(3, 4)[:, :3]
+            R_base_sensor = R_base_msr @ self.calibration.frames.T_flange_sensor[:3, :3]
+            load = retare_tool_load(self.calibration.tool_load, mean, R_base_sensor)
+            self.ft_bias = np.concatenate([load.force_bias_n, load.torque_bias_nm])
+        self.recorder.compensator = self._compensator()
+        return self.ft_bias.copy()
+
+    # --- recording ------------------------------------------------------------
+    def start_recording(
+        self, name: str = "", task: str = "", board: str = "", kind: str = "demonstration", metadata: dict | None = None
+    ) -> int:
+        """Start an episode (a kinesthetic demonstration or a rollout); returns its id."""
+        if self.recorder.recording:
+            raise UserError("a recording is already running: stop it first")
+        meta = dict(metadata or {})
+        meta.setdefault("ft_bias", self.ft_bias.tolist())
+        if self.calibration is not None:
+            meta.setdefault("calibration_file", str(self.calibration.path))
+        try:
+            handle = self.recorder.start_episode(kind, task, board, meta, source=self.client.samples())
+        except RecordingError as exc:
+            raise UserError(str(exc)) from None
+        if name:
+            self.store.label_episode(handle.id, name)
+        return handle.id
+
+    def add_event(self, kind: str, data: dict | None = None) -> None:
+        if self.recorder.recording:
+            self.recorder.add_event(kind, data)
+
+    def stop_recording(self) -> EpisodeInfo:
+        if not self.recorder.recording:
+            raise UserError("no recording is running")
+        episode_id = self.recorder.episode.id
+        try:
+            self.recorder.stop()
+        except RecordingError as exc:
+            raise UserError(str(exc)) from None
+        return self.episode_info(episode_id)
+
+    def episode_info(self, episode_id: int) -> EpisodeInfo:
+        row = self.store.get_episode(episode_id)
+        duration, peak = _episode_summary(row.path)
+        return EpisodeInfo(
+            episode_id=row.id, kind=row.kind, name=row.name, task=row.task, board=row.board,
+            started_at=row.started_at, duration_s=duration, peak_force_n=peak, path=row.path,
+        )
+
+    def episodes(self, kind: str | None = None) -> list[EpisodeInfo]:
+        return [self.episode_info(row.id) for row in self.store.list_episodes(kind=kind)]
+
+    def episode_arrays(self, episode_id: int):
+        """The episode as aligned arrays (recorder.reader.Episode)."""
+        row = self.store.get_episode(episode_id)
+        try:
+            return load_episode(row.path)
+        except EpisodeReadError as exc:
+            raise UserError(f"episode {episode_id} cannot be read: {exc}") from None
+
+    def delete_episode(self, episode_id: int) -> None:
+        self.store.delete_episode(episode_id)
+
+    # --- state for the panel ----------------------------------------------------
+    def link_status(self) -> LinkStatus:
+        st = self.client.status()
+        stats = st.stats
+        return LinkStatus(
+            fri_state=FriState(st.fri_state).name if st.fri_state in FriState._value2member_map_ else str(st.fri_state),
+            quality=FriQuality(st.quality).name if st.quality in FriQuality._value2member_map_ else str(st.quality),
+            mode=st.mode.name.lower(),
+            connected=st.cycles > 0 and not st.link_lost,
+            cycles=st.cycles,
+            deadline_misses=stats["deadline_misses"],
+            latency_p99_us=stats["answer_latency_us"]["p99"],
+            ft_status="ok" if st.ft_connected else (st.ft_error or "no sensor"),
+            ft_samples_missing=stats["ft_missing"],
+            message=self.message or st.error,
+        )
+
+    def live_state(self) -> LiveState | None:
+        recent = self.client.latest_samples(20)
+        if len(recent) == 0:
+            return None
+        last = recent[-1]
+        frames = recent["msr_cart_pos"].reshape(-1, 3, 4)
+        tcp = np.eye(4)
+        tcp[:3, :] = frames[-1]
+        speed = 0.0
+        if len(recent) > 1:
+            dt = recent["t_host_s"][-1] - recent["t_host_s"][0]
+            if dt > 0:
+                speed = float(np.linalg.norm(frames[-1, :, 3] - frames[0, :, 3]) / dt)
+        wrench_base = np.zeros(6)
+        valid = recent[recent["ft_valid"] == 1]
+        if len(valid):
+            _, comp_base = self.recorder.compensator.compensate(valid["ft_wrench"][-1:], frames[-1:, :, :3])
+            wrench_base = comp_base[0]
+        return LiveState(t_s=float(last["t_host_s"]), q_rad=last["msr_jnt_pos"].copy(), tcp_pose=tcp,
+                         wrench_base=wrench_base, tcp_speed_m_s=speed)
+
+    def recent_samples(self, seconds: float) -> np.ndarray:
+        return self.client.latest_samples(int(seconds * 1000.0 / self.config.robot.cycle_ms))
+
+    # --- emulator-only conveniences -------------------------------------------
+    def push_hand(self, force_n) -> None:
+        """The panel's draggable hand: push the plate's handle (emulator, teach mode)."""
+        control = self.emulator_control()
+        force = np.asarray(force_n, dtype=float)
+        if np.linalg.norm(force) < 1e-6:
+            control.clear_push()
+        else:
+            control.push("handle", force.tolist(), [0.0, 0.0, 0.0])
+
+    # --- export -----------------------------------------------------------------
+    def export(self, fmt: str, out_dir: str, episode_ids: list[int] | None, progress: Progress | None = None) -> str:
+        from recorder.export import export_episodes, no_progress
+
+        rows = self.store.list_episodes() if not episode_ids else [self.store.get_episode(i) for i in episode_ids]
+        if not rows:
+            raise UserError("no episodes to export")
+        try:
+            export_episodes([r.path for r in rows], out_dir, fmt, progress=progress or no_progress)
+        except (ValueError, OSError) as exc:
+            raise UserError(f"export failed: {exc}") from None
+        return str(out_dir)
+
     def stop(self) -> None:
+        if self.recorder is not None and self.recorder.recording:
+            try:
+                self.recorder.stop({"stopped_by": "appliance shutdown"})
+            except RecordingError as exc:
+                print(f"appliance: {exc}", file=sys.stderr)
+        self.recorder = None
+        if self.store is not None:
+            self.store.close()
+            self.store = None
         if self.client is not None:
             try:
                 self.client.set_mode(LinkMode.HOLD, timeout_s=0.5)

@@ -85,9 +85,12 @@ class WrenchCompensator(Protocol):
 class ToolLoadCompensator:
     """Removes the static weight of the tool below the sensor (mass kg, centre of mass m in sensor frame).
 
-    The link's ``ft_wrench`` is bias-free but still carries the tool's weight,
-    which turns with the wrist; this subtracts it. ``calibration/`` identifies
-    the parameters; a zero mass only re-expresses the wrench in base axes.
+    The link's ``ft_wrench`` carries the sensor's bias (removed with
+    ``bias``, the host tare) and the tool's weight, which turns with the
+    wrist; this subtracts both. ``calibration/`` identifies the parameters; a
+    zero mass only re-expresses the wrench in base axes. ``R_flange_sensor``
+    is the sensor's rotation in the frame of the measured pose given to
+    ``compensate`` (the TCP frame of msr_cart_pos).
     """
 
     mass_kg: float = 0.0
@@ -95,9 +98,10 @@ class ToolLoadCompensator:
     R_flange_sensor: np.ndarray = field(default_factory=lambda: np.eye(3))
     gravity_base_m_s2: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -STANDARD_GRAVITY_M_S2]))
     calibration_file: str = ""
+    bias: np.ndarray = field(default_factory=lambda: np.zeros(6))  # sensor frame, N / Nm
 
     def compensate(self, wrench_sensor: np.ndarray, R_base_flange: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        w = np.asarray(wrench_sensor, dtype=np.float64)
+        w = np.asarray(wrench_sensor, dtype=np.float64) - np.asarray(self.bias, dtype=np.float64)
         R_base_sensor = np.asarray(R_base_flange) @ np.asarray(self.R_flange_sensor)
         # Tool weight in sensor axes: R_sensor_base @ (m g), i.e. R_base_sensor^T applied per row.
         weight_base = self.mass_kg * np.asarray(self.gravity_base_m_s2, dtype=np.float64)
@@ -121,4 +125,5 @@ class ToolLoadCompensator:
             "R_flange_sensor": np.asarray(self.R_flange_sensor, dtype=float).tolist(),
             "gravity_base_m_s2": np.asarray(self.gravity_base_m_s2, dtype=float).tolist(),
             "calibration_file": self.calibration_file,
+            "bias": np.asarray(self.bias, dtype=float).tolist(),
         }

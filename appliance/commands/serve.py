@@ -19,6 +19,7 @@ def run(args: argparse.Namespace) -> int:
     with Appliance(config, data_dir, lockstep=args.lockstep or None) as app:
         where = "emulator" if app.uses_emulator else f"KRC on {config.robot.listen_host}:{config.robot.listen_port}"
         print(f"appliance: robot = {where}; link listening on {app.link.address[0]}:{app.link.address[1]}; data in {data_dir}", flush=True)
+        app.set_mode("hold")
         app.wait_connected()
         print("appliance: KRC in CMD, robot holding. Ctrl-C stops.", flush=True)
         app.run_until_interrupted(duration_s=args.duration)

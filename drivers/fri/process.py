@@ -543,6 +543,13 @@ class LinkClient:
     def wait_commanding(self, timeout_s: float = 5.0) -> LinkStatus:
         return self.wait_until(lambda st: st.commanding, timeout_s, "the KRC to enter CMD")
 
+    def latest_samples(self, count: int = 1) -> np.ndarray:
+        """Copies of the newest ``count`` cycle samples (fewer at start-up)."""
+        ring = self._samples
+        count = min(count, ring.write_count, ring.capacity)
+        reader = RingReader(ring, ring.write_count - count)
+        return reader.read()
+
     def samples(self, from_start: bool = False) -> RingReader:
         """A reader of the per-cycle samples (each reader has its own cursor)."""
         return self._samples.reader(from_start)

@@ -1,0 +1,432 @@
+"""The guided wrist calibration: tool load (mass, centre of mass, F/T biases).
+
+``run_calibration(app, frames, settings, data_dir)`` starts from the pose the
+arm holds, optionally lifts it clear of the table, then visits a set of
+sensor orientations (a cone of ``tilt_deg`` around the start orientation, or
+the +-axis set where the tilt allows it). Every move is a minimum-jerk
+``point_to_point`` trajectory at the hold stiffness, checked against the
+safety limits and executed like any motion. At each orientation it waits
+until the arm is still, averages a few hundred F/T samples from the link's
+cycle ring together with the measured pose, and finally fits the 10-parameter
+static model (:func:`calibration.tool_load.fit_tool_load`). A fit whose
+residuals or conditioning fail the quality limits is refused with the
+reasons; an accepted one is saved as a dated file under
+``<data_dir>/calibration/``. The arm always goes back to the start pose.
+
+Frames: ``msr_cart_pos`` is the pose of the frame the KRC reports (the TCP
+in the emulator). ``frames.T_flange_sensor`` must hold the fixed pose of the
+sensor in THAT frame, so ``R_base_sensor = R_base_msr @ R_msr_sensor``.
+Units: metres, radians (degrees where a name says so), newtons, N*m, seconds.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from appliance.errors import UserError
+from calibration.errors import CalibrationError
+from calibration.frames import WristFrames, invert_transform
+from calibration.store import CalibrationRecord, save_calibration
+from calibration.tare import WindowAverage, average_window
+from calibration.tool_load import (
+    CalibrationOrientation,
+    QualityLimits,
+    ToolLoad,
+    cone_orientations,
+    fit_quality_problems,
+    fit_tool_load,
+    suggested_orientations,
+)
+from drivers.fri.link import TrajectoryState
+from drivers.fri.motion import DEFAULT_DAMPING, DEFAULT_HOLD_STIFFNESS
+from drivers.fri.trajectory import point_to_point
+
+CALIBRATION_SUBDIR = "calibration"
+PATTERNS = ("cone", "axes")
+# Poses within this angle (deg) of the start orientation count as the start itself.
+_SAME_ORIENTATION_DEG = 1.0
+# A nominal tool used only to dry-run the fit on a planned set of orientations.
+_NOMINAL_MASS_KG = 1.0
+
+
+class CalibrationRefused(UserError):
+    """The procedure measured, but the fit is not good enough to save.
+
+    ``tool_load`` is the rejected fit (None when the fit itself failed),
+    ``poses`` what was measured; the message names every reason.
+    """
+
+    def __init__(self, message: str, tool_load: ToolLoad | None, poses: list["PoseMeasurement"]):
+        super().__init__(message)
+        self.tool_load = tool_load
+        self.poses = poses
+
+
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """How the procedure moves and measures.
+
+    ``poses``: orientations on the cone (pattern "cone"), besides the start;
+    ``tilt_deg``: cone tilt, or for "axes" the largest tilt allowed;
+    ``samples``: F/T samples averaged per orientation;
+    ``lift_m``: first move up (base +z) by this much, clear of the table;
+    ``speed_rad_s`` / ``speed_m_s``: peak speeds of the moves;
+    ``settle_s``: wait after each move before averaging;
+    ``max_motion_deg`` / ``max_motion_m``: how much the measured pose may
+    wander within an averaging window for it to count as static;
+    ``timeout_s``: per orientation, to collect a static window.
+    """
+
+    poses: int = 6
+    tilt_deg: float = 40.0
+    samples: int = 300
+    pattern: str = "cone"
+    lift_m: float = 0.15
+    speed_rad_s: float = 0.6
+    speed_m_s: float = 0.15
+    settle_s: float = 0.6
+    max_motion_deg: float = 0.2
+    max_motion_m: float = 0.001
+    timeout_s: float = 15.0
+    stiffness: tuple[float, ...] = DEFAULT_HOLD_STIFFNESS
+    damping: tuple[float, ...] = DEFAULT_DAMPING
+    limits: QualityLimits = field(default_factory=QualityLimits)
+
+    def problems(self) -> list[str]:
+        """What is wrong with these settings (empty when usable)."""
+        found = []
+        if self.pattern not in PATTERNS:
+            found.append(f"pattern must be one of {', '.join(PATTERNS)}, got {self.pattern!r}")
+        if self.pattern == "cone" and self.poses < 3:
+            found.append(f"poses must be at least 3 (orientations around the cone), got {self.poses}")
+        if not 0.0 < self.tilt_deg <= (90.0 if self.pattern == "cone" else 180.0):
+            found.append(f"tilt must be in (0, 90] deg for the cone, (0, 180] for axes, got {self.tilt_deg:g}")
+        if self.samples < 10:
+            found.append(f"samples must be at least 10 per orientation, got {self.samples}")
+        if not 0.0 <= self.lift_m <= 0.5:
+            found.append(f"lift must be 0..0.5 m, got {self.lift_m:g}")
+        for name in ("speed_rad_s", "speed_m_s", "settle_s", "max_motion_deg", "max_motion_m", "timeout_s"):
+            value = getattr(self, name)
+            if not (value > 0.0 and math.isfinite(value)):
+                found.append(f"{name} must be a positive number, got {value!r}")
+        return found
+
+
+@dataclass(frozen=True)
+class PoseMeasurement:
+    """One static orientation: the averaged wrench (sensor frame, N, N*m)
+    and the mean measured base->sensor rotation of the same window.
+
+    ``target_error_deg``: angle between the measured and the planned sensor
+    orientation; ``motion_deg`` / ``motion_m``: how far the measured pose
+    wandered within the window.
+    """
+
+    label: str
+    R_base_sensor: np.ndarray
+    wrench: WindowAverage
+    target_error_deg: float
+    motion_deg: float
+    motion_m: float
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    tool_load: ToolLoad
+    record: CalibrationRecord
+    poses: list[PoseMeasurement]
+
+
+@dataclass(frozen=True)
+class Progress:
+    """A step of the procedure, for a progress display.
+
+    ``stage``: "plan", "move", "measure", "fit", "return", "saved";
+    ``pose_index`` counts from 0 over ``pose_count`` measured orientations.
+    """
+
+    stage: str
+    pose_index: int
+    pose_count: int
+    label: str
+    message: str
+
+
+ProgressCallback = Callable[[Progress], None]
+
+
+def calibration_dir(data_dir: str | Path) -> Path:
+    """Where calibration files go: ``<data_dir>/calibration``."""
+    return Path(data_dir) / CALIBRATION_SUBDIR
+
+
+def emulator_wrist_frames(scene: str = "planing") -> WristFrames:
+    """The emulator model's fixed frames: sensor in the TCP frame (which the
+    emulated KRC reports in msr_cart_pos), tool frame = TCP."""
+    from sim.arm_physics import ArmPhysics
+
+    physics = ArmPhysics(scene)
+    q = physics.home_q_rad()
+    T_base_tcp = physics.forward_kinematics(q, "tcp")
+    T_base_sensor = physics.forward_kinematics(q, "ft_site")
+    T_tcp_sensor = np.linalg.solve(T_base_tcp, T_base_sensor)
+    return WristFrames(T_flange_sensor=T_tcp_sensor, T_sensor_tool=invert_transform(T_tcp_sensor))
+
+
+def frame12_to_matrix(frame12: np.ndarray) -> np.ndarray:
+    """FRI 12-float [R|p] row-major to 4x4 (metres)."""
+    T = np.eye(4)
+    T[:3, :] = np.asarray(frame12, dtype=float).reshape(3, 4)
+    return T
+
+
+def _project_to_rotation(M: np.ndarray) -> np.ndarray:
+    """Nearest rotation matrix to M (the chordal mean of averaged rotations)."""
+    U, _, Vt = np.linalg.svd(M)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    return U @ D @ Vt
+
+
+def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """Angle (deg) of the rotation taking R_a to R_b."""
+    cos = (np.trace(R_a.T @ R_b) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+
+
+def plan_orientations(R_base_sensor_start: np.ndarray, settings: CalibrationSettings) -> list[CalibrationOrientation]:
+    """The orientations to visit after the start one.
+
+    Before anything moves, the planned set (with the start) is dry-run
+    through the fit with a nominal tool, so a set that is too small, too
+    parallel or badly conditioned is refused here, naming why.
+    """
+    if settings.pattern == "cone":
+        planned = cone_orientations(R_base_sensor_start, settings.tilt_deg, settings.poses)
+    else:
+        planned = [
+            o for o in suggested_orientations(R_base_sensor_start)
+            if _SAME_ORIENTATION_DEG < o.tilt_deg <= settings.tilt_deg + 1e-9
+        ]
+    rotations = np.stack([R_base_sensor_start] + [o.rotation_base_sensor for o in planned])
+    nominal = ToolLoad(
+        mass_kg=_NOMINAL_MASS_KG, com_sensor_m=np.array([0.0, 0.0, 0.05]), force_bias_n=np.zeros(3),
+        torque_bias_nm=np.zeros(3), force_residual_rms_n=0.0, torque_residual_rms_nm=0.0,
+        condition_number=1.0, pose_residuals=np.zeros((1, 6)), gravity_base_mps2=np.array([0.0, 0.0, -9.80665]),
+    )
+    wrenches = np.stack([nominal.static_wrench(R) for R in rotations])
+    try:
+        fit_tool_load(rotations, wrenches, max_condition_number=settings.limits.max_condition_number)
+    except CalibrationError as exc:
+        raise UserError(
+            f"the planned calibration poses cannot identify the tool ({len(rotations)} orientations, "
+            f"pattern {settings.pattern}, tilt {settings.tilt_deg:g} deg): {exc}"
+        ) from None
+    return planned
+
+
+class _Procedure:
+    """One run of the guided calibration on a started, holding appliance."""
+
+    def __init__(self, app, frames: WristFrames, settings: CalibrationSettings, progress: ProgressCallback | None):
+        self.app = app
+        self.client = app.client
+        self.frames = frames
+        self.settings = settings
+        self.progress = progress or (lambda event: None)
+        self.R_msr_sensor = frames.T_flange_sensor[:3, :3]
+        self.pose_count = 0
+
+    def _say(self, stage: str, index: int, label: str, message: str) -> None:
+        self.progress(Progress(stage, index, self.pose_count, label, message))
+
+    def measured_pose(self) -> np.ndarray:
+        return frame12_to_matrix(self.client.status().msr_cart_pos)
+
+    # -- motion -------------------------------------------------------------
+    def move_to(self, T_goal: np.ndarray, what: str) -> None:
+        s = self.settings
+        T_now = self.measured_pose()
+        angle = math.radians(rotation_angle_deg(T_now[:3, :3], T_goal[:3, :3]))
+        distance = float(np.linalg.norm(T_goal[:3, 3] - T_now[:3, 3]))
+        # Minimum jerk peaks at 1.875 x the mean speed.
+        duration = max(0.5, 1.875 * angle / s.speed_rad_s, 1.875 * distance / s.speed_m_s)
+        points = point_to_point(T_now, T_goal, duration, stiffness=s.stiffness, damping=s.damping)
+        self._execute(points, duration, what)
+
+    def _execute(self, points: np.ndarray, duration_s: float, what: str) -> None:
+        timeout_s = duration_s + 5.0
+        execute = getattr(self.app, "execute", None)
+        try:
+            if execute is not None:
+                execute(points, timeout_s=timeout_s)
+                return
+            trajectory_id = self.client.execute(points)
+            status = self.client.wait_until(
+                lambda st: st.trajectory_id == trajectory_id and st.trajectory_state not in
+                (TrajectoryState.RUNNING, TrajectoryState.IDLE),
+                timeout_s, f"the move to {what} to end",
+            )
+        except UserError as exc:
+            raise UserError(f"calibration move to {what} failed: {exc}") from None
+        except (ValueError, RuntimeError) as exc:  # TrajectoryRejected, LinkCommandError
+            raise UserError(f"calibration move to {what} failed: {exc}") from None
+        if status.trajectory_state != TrajectoryState.DONE:
+            raise UserError(
+                f"calibration move to {what} aborted: {status.trajectory_state.name.lower()}"
+                f"{': ' + status.error if status.error else ''}"
+            )
+
+    # -- measurement --------------------------------------------------------
+    def measure(self, index: int, label: str, R_target: np.ndarray) -> PoseMeasurement:
+        s = self.settings
+        self._say("measure", index, label, f"settling {s.settle_s:g} s, then averaging {s.samples} samples")
+        time.sleep(s.settle_s)
+        deadline = time.monotonic() + s.timeout_s
+        last_motion = (float("nan"), float("nan"))
+        while time.monotonic() < deadline:
+            window = self._collect(s.samples, deadline, label)
+            if window is None:
+                break
+            frames, wrenches = window
+            R_bs = frames[:, :, :3] @ self.R_msr_sensor
+            R_mean = _project_to_rotation(R_bs.mean(axis=0))
+            motion_deg = max(rotation_angle_deg(R_mean, R) for R in R_bs)
+            positions = frames[:, :, 3]
+            motion_m = float(np.linalg.norm(positions - positions.mean(axis=0), axis=1).max())
+            if motion_deg <= s.max_motion_deg and motion_m <= s.max_motion_m:
+                return PoseMeasurement(
+                    label=label, R_base_sensor=R_mean, wrench=average_window(wrenches, s.samples),
+                    target_error_deg=rotation_angle_deg(R_target, R_mean), motion_deg=motion_deg, motion_m=motion_m,
+                )
+            last_motion = (motion_deg, motion_m)
+            self._say("measure", index, label,
+                      f"arm not still yet ({motion_deg:.2f} deg, {1000 * motion_m:.2f} mm), averaging again")
+        raise UserError(
+            f"calibration pose {label}: no static window of {s.samples} F/T samples within {s.timeout_s:g} s "
+            f"(last window moved {last_motion[0]:.2f} deg / {1000 * last_motion[1]:.2f} mm, limits "
+            f"{s.max_motion_deg:g} deg / {1000 * s.max_motion_m:g} mm; F/T: {self._ft_state()})"
+        )
+
+    def _ft_state(self) -> str:
+        st = self.client.status()
+        return "connected" if st.ft_connected else (st.ft_error or "not connected")
+
+    def _collect(self, count: int, deadline: float, label: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """``count`` cycle samples that carry an F/T sample: (frames (n,3,4), wrenches (n,6))."""
+        reader = self.client.samples()
+        frames, wrenches = [], []
+        have = 0
+        while have < count:
+            if time.monotonic() > deadline:
+                return None
+            batch = reader.read()
+            if len(batch) == 0:
+                time.sleep(0.01)
+                continue
+            if np.any(batch["ft_saturated"][batch["ft_valid"] == 1]):
+                raise UserError(
+                    f"calibration pose {label}: the F/T sensor saturated; the tool is too heavy for the sensor "
+                    "or something is pressing on it"
+                )
+            valid = batch[batch["ft_valid"] == 1]
+            frames.append(valid["msr_cart_pos"].reshape(-1, 3, 4))
+            wrenches.append(valid["ft_wrench"])
+            have += len(valid)
+        return np.concatenate(frames)[:count], np.concatenate(wrenches)[:count]
+
+    # -- the whole run ------------------------------------------------------
+    def run(self, data_dir: Path, sensor_serial: str, description: str) -> CalibrationResult:
+        s = self.settings
+        T_start = self.measured_pose()
+        T_centre = T_start.copy()
+        T_centre[2, 3] += s.lift_m
+        R_start_sensor = T_start[:3, :3] @ self.R_msr_sensor
+        planned = plan_orientations(R_start_sensor, s)
+        self.pose_count = len(planned) + 1
+        self._say("plan", 0, "start", f"{self.pose_count} orientations ({s.pattern}, tilt {s.tilt_deg:g} deg)")
+        try:
+            poses = self._visit(planned, T_centre, R_start_sensor)
+        except UserError as exc:
+            try:
+                self._return(T_centre, T_start)
+            except UserError as return_exc:
+                raise UserError(f"{exc}; and the return to the start pose failed too: {return_exc}") from None
+            raise
+        self._return(T_centre, T_start)
+        return self._fit_and_save(poses, data_dir, sensor_serial, description)
+
+    def _visit(self, planned: list[CalibrationOrientation], T_centre: np.ndarray,
+               R_start_sensor: np.ndarray) -> list[PoseMeasurement]:
+        s = self.settings
+        if s.lift_m > 0.0:
+            self._say("move", 0, "start", f"lifting {100 * s.lift_m:.0f} cm clear of the table")
+            self.move_to(T_centre, f"the lifted start pose ({s.lift_m:g} m up)")
+        poses = [self.measure(0, "start", R_start_sensor)]
+        for i, orientation in enumerate(planned, start=1):
+            T_goal = T_centre.copy()
+            T_goal[:3, :3] = self.frames.base_flange_for_sensor_rotation(orientation.rotation_base_sensor)
+            self._say("move", i, orientation.label, f"tilting {orientation.tilt_deg:.0f} deg")
+            self.move_to(T_goal, f"pose {orientation.label}")
+            poses.append(self.measure(i, orientation.label, orientation.rotation_base_sensor))
+        return poses
+
+    def _return(self, T_centre: np.ndarray, T_start: np.ndarray) -> None:
+        self._say("return", self.pose_count, "start", "back to the start pose")
+        if self.settings.lift_m > 0.0:
+            self.move_to(T_centre, "the lifted start pose")
+        self.move_to(T_start, "the start pose")
+
+    def _fit_and_save(self, poses: list[PoseMeasurement], data_dir: Path, sensor_serial: str,
+                      description: str) -> CalibrationResult:
+        limits = self.settings.limits
+        self._say("fit", self.pose_count, "", f"fitting {len(poses)} orientations")
+        rotations = np.stack([p.R_base_sensor for p in poses])
+        wrenches = np.stack([p.wrench.mean for p in poses])
+        try:
+            load = fit_tool_load(rotations, wrenches, max_condition_number=limits.max_condition_number)
+        except CalibrationError as exc:
+            raise CalibrationRefused(f"calibration refused, not saved: {exc}", None, poses) from None
+        problems = fit_quality_problems(load, limits)
+        if problems:
+            raise CalibrationRefused("calibration refused, not saved: " + "; ".join(problems), load, poses)
+        try:
+            record = save_calibration(calibration_dir(data_dir), load, self.frames, sensor_serial, limits, description)
+        except CalibrationError as exc:
+            raise CalibrationRefused(f"calibration not saved: {exc}", load, poses) from None
+        self._say("saved", self.pose_count, "", str(record.path))
+        return CalibrationResult(tool_load=load, record=record, poses=poses)
+
+
+def run_calibration(
+    app,
+    frames: WristFrames,
+    data_dir: str | Path,
+    settings: CalibrationSettings = CalibrationSettings(),
+    progress: ProgressCallback | None = None,
+    sensor_serial: str | None = None,
+    description: str = "",
+) -> CalibrationResult:
+    """Run the guided calibration on a started appliance holding its pose.
+
+    ``app`` is an :class:`appliance.service.Appliance` (its ``client`` and,
+    when present, ``execute``); ``frames.T_flange_sensor`` is the sensor in
+    the frame msr_cart_pos reports. Raises :class:`UserError` for bad
+    settings, an unidentifiable plan (before moving), a rejected or aborted
+    move, a pose that never comes to rest; :class:`CalibrationRefused` when
+    the fit fails the quality limits (nothing saved). The arm returns to the
+    start pose whenever it was moved.
+    """
+    problems = settings.problems()
+    if problems:
+        raise UserError("bad calibration settings: " + "; ".join(problems))
+    status = app.client.status()
+    if not status.ft_connected:
+        raise UserError(f"no F/T sensor on the link: {status.ft_error or 'not connected'}")
+    serial = sensor_serial if sensor_serial is not None else status.ft_serial
+    procedure = _Procedure(app, frames, settings, progress)
+    return procedure.run(Path(data_dir), serial, description)

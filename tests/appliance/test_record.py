@@ -1,0 +1,78 @@
+"""Kinesthetic recording end to end: appliance + emulator over FRI and socketcand."""
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from appliance.config import Config
+from appliance.errors import UserError
+from appliance.service import Appliance
+from recorder.reader import load_episode
+
+
+def _config() -> Config:
+    cfg = Config()
+    cfg.robot.listen_port = 0
+    cfg.emulator.control_port = 0
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    with Appliance(_config(), tmp_path_factory.mktemp("data"), lockstep=True) as a:
+        a.set_mode("hold")
+        a.wait_connected(30)
+        yield a
+
+
+def test_a_pushed_teach_demonstration_is_recorded_with_every_cycle(app):
+    bias = app.tare()
+    assert np.linalg.norm(bias[:3]) > 1.0  # the plane's weight and the sensor offset
+    app.set_mode("teach")
+    control = app.emulator_control()
+    start = control.truth()["tcp_pose"]
+    episode_id = app.start_recording("pushed", "planing", "A")
+    control.push("handle", [0.0, 15.0, 0.0], [0.0, 0.0, 0.0])
+    time.sleep(1.0)
+    control.clear_push()
+    time.sleep(0.5)
+    info = app.stop_recording()
+    app.set_mode("hold")
+    assert info.episode_id == episode_id and info.name == "pushed" and info.board == "A"
+    ep = load_episode(info.path)
+    assert np.all(np.diff(ep.cycle) == 1), "a cycle is missing from the recording"
+    assert ep.ft_valid.mean() > 0.3
+    moved = np.linalg.norm(ep.position_m[-1] - np.asarray(start)[:3, 3])
+    assert moved > 0.01
+    assert [e.episode_id for e in app.episodes()] == [episode_id]
+
+
+def test_recording_twice_is_refused(app):
+    app.start_recording("a")
+    try:
+        with pytest.raises(UserError, match="already running"):
+            app.start_recording("b")
+    finally:
+        app.stop_recording()
+
+
+def test_record_command_prints_the_episode_path(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "appliance", "--data-dir", str(tmp_path), "record", "--duration", "1"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    path = proc.stdout.strip().splitlines()[-1]
+    assert path.endswith(".mcap") and path.startswith(str(tmp_path))
+    ep = load_episode(path)
+    assert 0.7 < ep.t_s[-1] - ep.t_s[0] < 3.0
+
+
+def test_record_without_duration_is_a_one_line_error(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "appliance", "--data-dir", str(tmp_path), "record"],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and "--duration" in proc.stderr
