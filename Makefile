@@ -16,7 +16,7 @@ run: $(STAMP)
 	$(VENV)/bin/appliance serve
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
 
 # Benchmarks print `BENCH <name> <value> <unit>` lines; not part of `make test`.
 bench: $(STAMP)

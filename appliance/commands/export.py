@@ -9,17 +9,16 @@ store's non-deleted, finished episodes; without a store, every finished
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
+from appliance.config import resolve_data_dir
 from recorder.export import FORMATS, ExportError, export_episodes
 from recorder.reader import EpisodeReadError
 from recorder.recorder import RECORDINGS_DIR
 from recorder.recovery import is_unfinished
 
 NAME = "export"
-DEFAULT_DATA_DIR_ENV = "APPLIANCE_DATA_DIR"
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -27,15 +26,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--format", required=True, choices=FORMATS, help="dataset format")
     parser.add_argument("--out", required=True, type=Path, help="output directory (must be new or empty)")
     parser.add_argument("--episodes", nargs="+", default=None, metavar="ID|PATH", help="episode ids from the store or .mcap paths")
-    parser.add_argument(
-        "--data-dir", type=Path, default=None, help=f"data directory (default: ${DEFAULT_DATA_DIR_ENV} or ./data)"
-    )
     parser.add_argument("--fps", type=int, default=None, help="frame rate of the dataset (default: the recording's cycle rate)")
     return parser
 
 
 def _data_dir(args: argparse.Namespace) -> Path:
-    return args.data_dir if args.data_dir is not None else Path(os.environ.get(DEFAULT_DATA_DIR_ENV, "data"))
+    return resolve_data_dir(getattr(args, "data_dir", None))
 
 
 def _open_store(data_dir: Path):

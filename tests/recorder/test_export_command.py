@@ -1,9 +1,9 @@
 """The `appliance export` subcommand module (add_parser / run) against a data directory."""
-import argparse
 import json
 
 import pytest
 
+from appliance.cli import build_parser
 from appliance.commands import export as export_command
 from appliance.store import SessionStore
 from recorder.mcap_writer import EpisodeWriter
@@ -11,9 +11,7 @@ from recorder.synthetic import synthetic_cycles
 
 
 def _parse(argv):
-    parser = argparse.ArgumentParser(prog="appliance")
-    export_command.add_parser(parser.add_subparsers(dest="command"))
-    return parser.parse_args(argv)
+    return build_parser().parse_args(argv)
 
 
 @pytest.fixture
