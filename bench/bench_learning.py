@@ -13,7 +13,6 @@ os.environ["OPENBLAS_NUM_THREADS"] = "1"  # before numpy is imported
 
 import sys
 import time
-import types
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -45,18 +44,7 @@ def median_time(function, repeats: int = 30, before=None) -> float:
 
 
 def import_movement_primitives():
-    """movement_primitives.dmp imports pytransform3d for its Cartesian DMPs. The plain DMP used
-    here never calls it, so where pytransform3d is not installed empty stand-in modules let
-    the package import (reported on stderr)."""
-    try:
-        import pytransform3d  # noqa: F401
-    except ImportError:
-        print("note: pytransform3d missing; stubbing it for movement_primitives' plain DMP",
-              file=sys.stderr)
-        for name in ("pytransform3d", "pytransform3d.rotations", "pytransform3d.batch_rotations",
-                     "pytransform3d.transformations", "pytransform3d.uncertainty",
-                     "pytransform3d.urdf", "pytransform3d.trajectories"):
-            sys.modules.setdefault(name, types.ModuleType(name))
+    """The peer library (the bench extra installs it with pytransform3d)."""
     try:
         from movement_primitives.dmp import DMP as ReferenceDMP
     except ImportError as error:
