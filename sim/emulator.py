@@ -34,14 +34,17 @@ from typing import Any, Callable
 import numpy as np
 
 from drivers.fri.codec import FriState
+from drivers.lifecycle import end_with_parent
 from sim.control import DEFAULT_CONTROL_PORT, LOOPBACK, ControlRequestError, ControlServer, EmulatorControlError
 from sim.faults import FaultConfig, FaultConfigError, FaultyPath
 from sim.krc import Krc, KrcConfig, KrcConfigError
+from sim.planing_emulation import PLANING_OPS, PlaningEmulation, handle_planing_request
 
 DEFAULT_REMOTE = ("127.0.0.1", 49938)
 SCENES = ("planing", "bare")
 _TIMING_SAMPLES = 1 << 16
 _STOP_CHECK_EVERY = 64
+_FT_SWITCH_INTERVAL_S = 0.0001
 #: Linux SO_TIMESTAMPNS (= SCM_TIMESTAMPNS): the kernel stamps each datagram's
 #: arrival, so the grading sees when an answer arrived, not when this
 #: process got round to reading it. Python's socket module does not name it.
@@ -214,6 +217,7 @@ class Emulator:
         self.sent = 0
         self._stop_requested = False
         self.wall_time_s = 0.0
+        self.planing = None  # sim.planing_emulation.PlaningEmulation, made on the first planing request
 
     # ----- addresses -------------------------------------------------------
 
@@ -316,6 +320,12 @@ class Emulator:
         control-channel shutdown, or ``duration_s``."""
         self.krc.fri_open()
         self.timer_slack_set = _tighten_timer_slack()
+        switch_interval = sys.getswitchinterval()
+        if self.ft_server is not None:
+            # The F/T server thread needs the GIL within a fraction of a
+            # cycle; this loop only drops it briefly in syscalls and would
+            # keep it for the default 5 ms switch interval.
+            sys.setswitchinterval(_FT_SWITCH_INTERVAL_S)
         gc.collect()
         gc.freeze()  # setup objects out of the collector's way in the cycle
         start = perf_counter()
@@ -331,10 +341,14 @@ class Emulator:
                 self._run_realtime(stop)
         finally:
             self.wall_time_s = perf_counter() - start
+            sys.setswitchinterval(switch_interval)
             gc.unfreeze()
 
     def _advance(self) -> bytes:
         t0 = perf_counter()
+        planing = self.planing
+        if planing is not None and planing.active:
+            planing.before_cycle()  # the blade's forces for this cycle's physics steps
         wire = self.krc.advance(t0)
         if self._ft_truth is not None:
             # A fresh array each cycle: the sensor's server thread reads it
@@ -481,8 +495,13 @@ class Emulator:
         if op == "shutdown":
             self._stop_requested = True
             return None
+        if op in PLANING_OPS:
+            if self.planing is None:
+                self.planing = PlaningEmulation(self.physics)
+            return handle_planing_request(self.planing, op, req)
         raise ControlRequestError(
-            f"unknown op {op!r}; known: ping, push, clear_push, truth, set_fault, set_power, stats, shutdown"
+            f"unknown op {op!r}; known: ping, push, clear_push, truth, set_fault, set_power, stats, shutdown, "
+            + ", ".join(PLANING_OPS)
         )
 
     def close(self) -> None:
@@ -503,6 +522,7 @@ class Emulator:
 
 
 def _process_main(config: EmulatorConfig, physics_factory, conn, stop_event) -> None:
+    end_with_parent()
     try:
         physics = physics_factory() if physics_factory is not None else None
         emulator = Emulator(config, physics)

@@ -37,6 +37,7 @@ from drivers.ati.errors import FtError
 from drivers.fri.link import CONTROL_RESULT_TEXT, ControlResult, FriLink, LinkConfig, LinkError, TrajectoryState
 from drivers.fri.safety import SafetyLimits, check_trajectory
 from drivers.fri.stats import STATS_DTYPE, summarize
+from drivers.lifecycle import end_with_parent
 from drivers.ring import RingReader, ShmRing
 from drivers.types import CYCLE_SAMPLE_DTYPE, SETPOINT_DTYPE, LinkMode
 
@@ -212,6 +213,7 @@ def _open_ft_sensor(config: LinkConfig, status):
 
 
 def _link_process_main(config: LinkConfig, handle: LinkHandle, rt_priority: int | None, cpus) -> None:
+    end_with_parent()
     status_ring = ShmRing(STATUS_DTYPE, name=handle.status_block)
     status = status_ring.records[0]
     samples = ShmRing(CYCLE_SAMPLE_DTYPE, name=handle.sample_ring)
