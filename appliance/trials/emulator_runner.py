@@ -1,0 +1,241 @@
+"""Running planing strokes on the emulated robot over the real FRI path.
+
+:class:`EmulatorStrokeRunner` executes a policy rollout (appliance/trials/
+stroke_runner.py) the way the real robot would: the link process streams
+SETPOINT_DTYPE points over FRI to the emulated KRC, which plans with the
+cutting model on its MuJoCo board (sim/planing_emulation.py); the chips go
+on the emulated lab scale, whose reading comes back with the outcome.
+
+One stroke:
+
+1. approach: hold, move above the rollout's first pose (``approach_height_m``
+   over it, minimum-jerk), then down onto the board, pressing lightly
+   (``seat_depth_m`` below the sole's start height, 2000 N/m);
+2. arm a stroke on the emulator's board (``planing_begin``: preset, seed);
+3. the rollout as points: its poses, stiffness (4000, 4000, 0, 200, 200, 200)
+   so the normal axis is force-controlled, addTcpFT Fz = -normal force
+   (pressing the plane on the board), recorded as a "rollout" episode when
+   the appliance can record;
+4. lift (``lift_height_m``); the emulator ends the stroke when the sole has
+   left the board and puts the chips on the scale; read the scale.
+
+The link's force-limit stop (a jam can push back harder than
+``stop_force_n``) ends a stroke early: the runner resets the link, lifts and
+reports the stroke with ``details["aborted"]``.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from appliance.errors import UserError
+from appliance.trials.stroke_runner import (MAX_COMMANDED_FORCE_N, StrokeOutcome, StrokeRunner, StrokeRunnerError,
+                                            validated_rollout)
+from drivers.fri.link import TrajectoryState
+from drivers.fri.trajectory import DEFAULT_DAMPING, DEFAULT_STIFFNESS, from_samples, point_to_point
+from drivers.types import LinkMode
+from sim.planing import preset
+from sim.planing_emulation import PlaningControl
+
+STROKE_STIFFNESS = (4000.0, 4000.0, 0.0, 200.0, 200.0, 200.0)  # N/m x3, Nm/rad x3: z (normal) force-controlled
+APPROACH_SPEED_M_S = 0.15
+MIN_MOVE_S = 0.4
+CONTROL_PERIOD_S = 0.001
+
+
+class EmulatorRunnerError(UserError):
+    """The emulated stroke could not be carried out (link refused, emulator missing); names the reason."""
+
+
+def rotation_from_wxyz(quaternion_wxyz: np.ndarray) -> np.ndarray:
+    """(n, 4) scalar-first unit quaternions -> (n, 3, 3) rotation matrices."""
+    q = np.asarray(quaternion_wxyz, dtype=float).reshape(-1, 4)
+    return Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
+
+
+def wxyz_from_frames(frames12: np.ndarray) -> np.ndarray:
+    """(n, 12) FRI [R|p] rows -> (n, 4) scalar-first quaternions, sign-continuous."""
+    rot = np.asarray(frames12, dtype=float).reshape(-1, 3, 4)[:, :, :3]
+    xyzw = Rotation.from_matrix(rot).as_quat()
+    q = xyzw[:, [3, 0, 1, 2]]
+    flips = np.concatenate([[False], np.einsum("ij,ij->i", q[1:], q[:-1]) < 0])
+    sign = np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)
+    return q * sign[:, None]
+
+
+def rollout_from_samples(samples: np.ndarray) -> dict[str, np.ndarray]:
+    """Cycle samples (CYCLE_SAMPLE_DTYPE) -> rollout arrays on the KRC's clock.
+
+    t_s: the KRC's time stamps from the first sample (the emulator's simulated
+    time, also right in lockstep); position_m and quaternion_wxyz: the measured
+    TCP; normal_force_n: the estimated external force along the task frame's
+    z (what the board pushes back with), clipped at 0.
+    """
+    if len(samples) < 2:
+        raise EmulatorRunnerError(f"only {len(samples)} cycle samples recorded: no stroke to report")
+    t = samples["krc_time_s"].astype(float)
+    frames = samples["msr_cart_pos"].reshape(-1, 12)
+    return {
+        "t_s": t - t[0],
+        "position_m": frames.reshape(-1, 3, 4)[:, :, 3].copy(),
+        "quaternion_wxyz": wxyz_from_frames(frames),
+        "normal_force_n": np.clip(samples["est_ext_tcp_ft"][:, 2].astype(float), 0.0, None),
+    }
+
+
+def stroke_points(rollout: dict[str, np.ndarray], stiffness=STROKE_STIFFNESS, damping=DEFAULT_DAMPING) -> np.ndarray:
+    """SETPOINT_DTYPE points of a validated rollout: its poses, addTcpFT Fz = -normal force."""
+    n = rollout["t_s"].size
+    tcp_ft = np.zeros((n, 6))
+    tcp_ft[:, 2] = -np.clip(rollout["normal_force_n"], 0.0, None)
+    return from_samples(rollout["t_s"], rotation_from_wxyz(rollout["quaternion_wxyz"]), rollout["position_m"],
+                        tcp_ft, stiffness, damping)
+
+
+class EmulatorStrokeRunner(StrokeRunner):
+    """Strokes on the emulated robot through ``app`` (appliance.service.Appliance with the emulator).
+
+    board / seed: the emulator's board (preset "A".."D", grain seed; the board
+    persists in the emulator process, stroke after stroke). state_path: a .npz
+    the emulator saves the board's surface to after every stroke and loads
+    before the first one (a session resumed after a restart continues on the
+    same surface). record: record each stroke as a "rollout" episode when the
+    appliance offers start_recording/stop_recording.
+    """
+
+    def __init__(self, app, board: str, seed: int = 0, *, state_path: str | None = None, record: bool = True,
+                 stiffness=STROKE_STIFFNESS, approach_height_m: float = 0.03, seat_depth_m: float = 0.001,
+                 lift_height_m: float = 0.05, stroke_timeout_s: float = 60.0, task: str = "planing") -> None:
+        self.app = app
+        self.board = preset(board).name
+        self.seed = int(seed)
+        self.state_path = None if state_path is None else str(state_path)
+        self.record = record
+        self.stiffness = tuple(float(v) for v in stiffness)
+        self.approach_height_m = float(approach_height_m)
+        self.seat_depth_m = float(seat_depth_m)
+        self.lift_height_m = float(lift_height_m)
+        self.stroke_timeout_s = float(stroke_timeout_s)
+        self.task = task
+        self.planing = PlaningControl(app.emulator_control())
+        self.strokes_done = 0
+        self._state_loaded = False
+
+    # --- the stroke -------------------------------------------------------------------
+
+    def run_stroke(self, policy_rollout: dict[str, np.ndarray]) -> StrokeOutcome:
+        arrays = validated_rollout(policy_rollout)
+        if arrays["normal_force_n"].max() > MAX_COMMANDED_FORCE_N:
+            raise StrokeRunnerError(f"policy commands {arrays['normal_force_n'].max():.0f} N normal force, above "
+                                    f"the {MAX_COMMANDED_FORCE_N:.0f} N limit of a planing stroke")
+        points = stroke_points(arrays, self.stiffness)
+        started = time.monotonic()
+        self._ensure_holding()
+        self._approach(points[0])
+        options = {}
+        if self.state_path is not None and not self._state_loaded:
+            options["state_path"] = self.state_path
+        self.planing.begin(self.board, self.seed, **options)
+        self._state_loaded = True
+
+        recording = self.record and hasattr(self.app, "start_recording")
+        episode_id = None
+        if recording:
+            episode_id = self.app.start_recording(f"stroke {self.strokes_done + 1}", self.task, self.board,
+                                                  kind="rollout", metadata={"runner": "emulator", "seed": self.seed})
+        reader = self.app.client.samples()
+        try:
+            final = self._execute(points, self.stroke_timeout_s + float(arrays["t_s"][-1]))
+        finally:
+            samples = reader.read()
+            if recording:
+                self.app.stop_recording()
+        aborted = final.trajectory_state != TrajectoryState.DONE
+        if aborted:
+            self._recover()
+        self._lift()
+        result = self.planing.end()
+        reading = self.planing.scale_read_g()
+        if self.state_path is not None:
+            self.planing.save_board(self.state_path)
+        self.strokes_done += 1
+        stroke_samples = samples[samples["trajectory_id"] == final.trajectory_id]
+        measured = rollout_from_samples(stroke_samples if len(stroke_samples) >= 2 else samples)
+        details = {"simulated": False, "runner": "emulator", "board": self.board, "seed": self.seed,
+                   "stroke_number": self.strokes_done, "outcome": result["outcome"],
+                   "chips_mass_true_g": result["chips_mass_g"], "engaged_fraction": result["engaged_fraction"],
+                   "mean_depth_mm": result["mean_depth_mm"], "stalled": result["stalled"],
+                   "aborted": None if not aborted else final.trajectory_state.name.lower(),
+                   "link_error": final.error or None, "wall_time_s": time.monotonic() - started}
+        return StrokeOutcome(episode_id=episode_id, measured=measured, scale_reading_g=reading, details=details)
+
+    # --- motions ------------------------------------------------------------------------
+
+    def _ensure_holding(self) -> None:
+        status = self.app.client.status()
+        if status.mode == LinkMode.STOPPED:
+            self.app.reset()
+        if status.mode != LinkMode.HOLD:
+            self.app.set_mode("hold")
+        self.app.wait_connected(10.0)
+
+    def _recover(self) -> None:
+        status = self.app.client.status()
+        if status.mode == LinkMode.STOPPED:
+            self.app.reset()
+        self.app.set_mode("hold")
+
+    def _current_frame(self) -> np.ndarray:
+        return self.app.client.status().msr_cart_pos.reshape(3, 4).copy()
+
+    def _move(self, goal: np.ndarray, stiffness=DEFAULT_STIFFNESS) -> None:
+        start = self._current_frame()
+        distance = float(np.linalg.norm(goal[:, 3] - start[:, 3]))
+        duration = max(MIN_MOVE_S, 1.875 * distance / APPROACH_SPEED_M_S)  # peak speed of minimum jerk
+        points = point_to_point(start, goal, duration, CONTROL_PERIOD_S, stiffness)
+        final = self._execute(points, duration + 10.0)
+        if final.trajectory_state != TrajectoryState.DONE:
+            raise EmulatorRunnerError(f"the move ended {final.trajectory_state.name.lower()}"
+                                      + (f": {final.error}" if final.error else ""))
+
+    def _approach(self, first_point) -> None:
+        target = first_point["cart_pos"].reshape(3, 4).copy()
+        up = target[:, 2]  # the task frame's z: from the board into the plane
+        above = target.copy()
+        above[:, 3] += self.approach_height_m * up
+        here = self._current_frame()
+        if np.linalg.norm(here[:, 3] - above[:, 3]) > 0.002:
+            high = here.copy()
+            high[:, 3] += max(0.0, float((above[:, 3] - here[:, 3]) @ up)) * up
+            self._move(high)
+            self._move(above)
+        seated = target.copy()
+        seated[:, 3] -= self.seat_depth_m * up
+        self._move(seated)
+
+    def _lift(self) -> None:
+        frame = self._current_frame()
+        frame[:, 3] += self.lift_height_m * frame[:, 2]
+        self._move(frame)
+
+    def _execute(self, points: np.ndarray, timeout_s: float):
+        """Stream ``points`` and wait until the trajectory ends; returns the final LinkStatus."""
+        app = self.app
+        client = app.client
+        try:
+            trajectory_id = client.execute(points)
+        except Exception as exc:  # TrajectoryRejected, LinkCommandError: a clear message either way
+            raise EmulatorRunnerError(f"the link refused the trajectory: {exc}") from None
+        deadline = time.monotonic() + timeout_s
+        while True:
+            status = client.status()
+            if status.trajectory_id == trajectory_id and status.trajectory_state != TrajectoryState.RUNNING:
+                return status
+            if status.mode == LinkMode.STOPPED and status.trajectory_id == trajectory_id:
+                return status
+            if time.monotonic() > deadline:
+                raise EmulatorRunnerError(f"the trajectory did not finish within {timeout_s:.0f} s "
+                                          f"(state {status.trajectory_state.name.lower()})")
+            time.sleep(0.005)
