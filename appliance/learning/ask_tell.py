@@ -51,6 +51,7 @@ class BatchAskTell(ABC):
         self.step_costs: np.ndarray | None = None
         self.awaiting_evaluation = False
         self.history: list[dict] = []
+        self.baseline_cost: float | None = None
 
     @abstractmethod
     def compute_update(self, noise: np.ndarray, terminal_costs: np.ndarray,
@@ -103,6 +104,17 @@ class BatchAskTell(ABC):
         if not np.any(np.isnan(self.terminal_costs)):
             self._finish_batch()
 
+    def set_baseline_cost(self, cost: float | None) -> None:
+        """The measured cost of the current (unperturbed) policy, or None.
+
+        Not in the thesis' Algorithm 1: with a baseline the update weighs the
+        current policy as one more rollout with zero noise, so a batch whose
+        every exploration is worse than the current policy moves it little
+        instead of toward the least bad exploration. Terminal costs only."""
+        if cost is not None and not np.isfinite(cost):
+            raise LearningError(f"baseline cost must be finite, got {cost}")
+        self.baseline_cost = None if cost is None else float(cost)
+
     def run_update(self, evaluate: Callable[[np.ndarray], tuple[float, np.ndarray | None]]) -> float | None:
         """Run one full update with `evaluate(weights) -> (terminal_cost, step_costs or None)`;
         returns the noiseless cost after the update (None if evaluation is off)."""
@@ -121,7 +133,11 @@ class BatchAskTell(ABC):
             self.step_costs = None
 
     def _finish_batch(self) -> None:
-        delta = self.compute_update(self.noise, self.terminal_costs, self.step_costs)
+        if self.baseline_cost is not None and self.step_costs is None:
+            noise = np.concatenate([self.noise, np.zeros_like(self.noise[:1])])
+            delta = self.compute_update(noise, np.append(self.terminal_costs, self.baseline_cost), None)
+        else:
+            delta = self.compute_update(self.noise, self.terminal_costs, self.step_costs)
         self.weights = self.weights + delta
         totals = self.terminal_costs if self.step_costs is None else \
             self.terminal_costs + self.step_costs.sum(axis=1)
@@ -142,7 +158,8 @@ class BatchAskTell(ABC):
                 "noise": None if self.noise is None else self.noise.tolist(),
                 "terminal_costs": [None if np.isnan(c) else float(c) for c in self.terminal_costs],
                 "step_costs": None if self.step_costs is None else self.step_costs.tolist(),
-                "awaiting_evaluation": self.awaiting_evaluation, "history": self.history}
+                "awaiting_evaluation": self.awaiting_evaluation, "history": self.history,
+                "baseline_cost": self.baseline_cost}
 
     def load_state(self, data: dict) -> None:
         self.update_index = int(data["update_index"])
@@ -152,6 +169,7 @@ class BatchAskTell(ABC):
         self.step_costs = None if data["step_costs"] is None else np.asarray(data["step_costs"], dtype=float)
         self.awaiting_evaluation = bool(data["awaiting_evaluation"])
         self.history = list(data["history"])
+        self.baseline_cost = data.get("baseline_cost")
 
 
 def softmax_over_rollouts(costs: np.ndarray, c: float) -> np.ndarray:

@@ -73,6 +73,11 @@ class SessionSettings:
     c: float = 12.0
     control_cost_weight: float = 0.0
     seed: int = 0
+    # The current policy's measured mean cost (IP strokes for round 1, UP1 for
+    # round 2) joins each PI2 update as a zero-noise rollout, so a round whose
+    # explorations are all worse keeps the policy (not in Algorithm 1; see
+    # appliance/learning/ask_tell.py set_baseline_cost). False: the thesis' update.
+    pi2_baseline: bool = True
 
     def validated(self) -> "SessionSettings":
         if self.strokes_ip < 1 or self.strokes_up < 1:
@@ -401,6 +406,7 @@ class PlaningSession:
                 return
             rnd = self.rounds.get(r) or self._start_round(r)
             pi2 = PI2.from_dict(rnd.start_state)
+            pi2.set_baseline_cost(self._baseline_cost(r))
             for s in self.strokes:
                 if s.phase == f"EXP{r}" and s.entry is not None:
                     rollout = pi2.ask()
@@ -421,6 +427,14 @@ class PlaningSession:
                     weights=pi2.weights.tobytes(), name=f"UP{r}", kind="force_weights",
                     session_id=self.session_id, parent_policy_id=rnd.base_policy_id)
 
+    def _baseline_cost(self, r: int) -> float | None:
+        """Mean cost of the policy round r starts from (its weighed strokes), if enabled."""
+        if not self.settings.pi2_baseline:
+            return None
+        base_phase = "IP" if r == 1 else "UP1"
+        costs = [chips_cost(float(s.entry.value)) for s in self.strokes if s.phase == base_phase and s.entry is not None]
+        return float(np.mean(costs)) if costs else None
+
     def _start_round(self, r: int) -> _Round:
         if r == 1:
             base_weights, base_id = self.policy.force_weights, self.policy_id
@@ -434,6 +448,7 @@ class PlaningSession:
                   control_cost_weight=self.settings.control_cost_weight, evaluate_noiseless=False,
                   n_steps=self.policy.n_steps)
         pi2.ask()  # draws the round's K noise vectors, part of the stored start state
+        pi2.set_baseline_cost(self._baseline_cost(r))
         state = pi2.to_dict()
         state_id = self.store.add_policy({"round": r, "event": "start", "state": state}, name=f"round {r}",
                                          kind="pi2_state", session_id=self.session_id, parent_policy_id=base_id)

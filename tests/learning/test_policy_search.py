@@ -122,6 +122,23 @@ def test_episodic_pi2_moves_toward_the_best_rollout():
     assert np.allclose(opt.weights, np.einsum("k,kdn->dn", p / p.sum(), noise))
 
 
+def test_a_baseline_better_than_every_exploration_keeps_the_policy_near():
+    weights = np.zeros((1, 4))
+    exploration = Exploration(1, 4, {0: np.eye(4)}, seed=0)
+    opt = EpisodicPI2(weights, exploration, n_rollouts=2, c=12.0, evaluate_noiseless=False)
+    opt.set_baseline_cost(0.0)
+    opt = EpisodicPI2.from_dict(json.loads(json.dumps(opt.to_dict())))  # the baseline is state too
+    rollouts = opt.ask_batch()
+    noise = opt.noise.copy()
+    opt.tell(rollouts[0], 1.0)
+    opt.tell(rollouts[1], 2.0)
+    # scaled costs (0.5, 1, 0) for (eps_1, eps_2, zero noise)
+    p = np.exp(-12.0 * np.array([0.5, 1.0, 0.0]))
+    p /= p.sum()
+    assert np.allclose(opt.weights, p[0] * noise[0] + p[1] * noise[1])
+    assert np.linalg.norm(opt.weights) < 0.01 * np.linalg.norm(noise[0])
+
+
 def test_power_update_is_return_weighted_mean_of_best_rollouts():
     exploration = Exploration(1, 3, {0: np.eye(3)}, seed=1)
     opt = PoWER(np.zeros((1, 3)), exploration, n_best=2)

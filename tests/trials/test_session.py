@@ -74,6 +74,8 @@ def test_pi2_update_equals_a_direct_pi2_run_on_the_entered_costs(reference):
     exploration = Exploration.diagonal(session.policy.force_weights, [0], 0.40, seed=seed)
     pi2 = PI2(session.policy.force, session.policy.dt_s, exploration, n_rollouts=3, evaluate_noiseless=False,
               n_steps=session.policy.n_steps)
+    # the session's baseline: the imitated policy's mean measured cost
+    pi2.set_baseline_cost(float(np.mean([math.exp(-2 * g) for g in session.samples()["IP"]])))
     for grams in session.samples()["EXP1"]:
         pi2.tell(pi2.ask(), math.exp(-2 * grams))
     assert np.array_equal(pi2.weights, session.rounds[1].update_weights)
