@@ -21,6 +21,11 @@ a released arm comes to rest. Stiffness and damping are clamped to the KRC's
 ranges (MAX_CART_STIFFNESS, MAX_JNT_STIFFNESS_NM_RAD, damping <= 1) and the
 commanded torque to the LWR's joint torque limits.
 
+Contact: MuJoCo gives the sole-on-board normal force; the sliding friction
+(Coulomb, mu from the MJCF) is applied by this class at the tcp, because
+MuJoCo's own soft friction makes a sliding sole hop. The F/T sensor and
+the external-torque estimate see it like any contact force.
+
 Sign conventions (FRI units):
 - ``add_tcp_ft`` = [Fx, Fy, Fz, Tz, Ty, Tx] is the wrench the ROBOT exerts
   at the TCP, in the task frame. The task frame's z points from the sole
@@ -36,6 +41,7 @@ Sign conventions (FRI units):
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -55,6 +61,9 @@ SCENES = {"planing": "scene_planing.xml", "bare": "scene_bare.xml"}
 #: FRI [x, y, z, A(Rz), B(Ry), C(Rx)] / [Fx, Fy, Fz, Tz, Ty, Tx] <-> [x, y, z, rx, ry, rz].
 FRI_TO_XYZ = np.array([0, 1, 2, 5, 4, 3])
 
+_ROTATION_IN_FRAME12 = np.array([0, 1, 2, 4, 5, 6, 8, 9, 10])
+_POSITION_IN_FRAME12 = np.array([3, 7, 11])
+
 POSITION_BANDWIDTH_RAD_S = 2.0 * np.pi * 15.0
 #: Stiffness and damping are clamped to the KRC's ranges: 5000 N/m, 300 Nm/rad and
 #: damping 1.0 as open LWR drivers quote the FRI documentation (unconfirmed here);
@@ -62,6 +71,10 @@ POSITION_BANDWIDTH_RAD_S = 2.0 * np.pi * 15.0
 MAX_CART_STIFFNESS = np.array([5000.0, 5000.0, 5000.0, 300.0, 300.0, 300.0])  # [x, y, z, rx, ry, rz]
 MAX_JNT_STIFFNESS_NM_RAD = 5000.0
 MAX_NORMALISED_DAMPING = 1.0
+#: Configuration-dependent terms (apparent masses, the null-space damping
+#: matrix) are refreshed every this many steps: they change little in 10 ms,
+#: and recomputing them every step was a large share of the per-step work.
+SLOW_TERMS_EVERY_STEPS = 10
 #: Below this sliding speed the sole's Coulomb friction fades into viscous (m/s).
 SOLE_FRICTION_V_EPS_M_S = 0.005
 _WRENCH_DLS_DAMPING = 1e-6  # regularises the J^T pseudo-inverse near singularities
@@ -165,15 +178,6 @@ class ArmPhysics:
         self._has_board = board >= 0
         self._board_geom_id = board
         self._plane_body = m.body("hand_plane").id
-        if self._has_board:
-            # MuJoCo's soft sliding friction makes a sliding sole hop (the normal force
-            # chatters between 0 and twice its mean), so sole and board contacts are
-            # frictionless in MuJoCo (condim 1) and ArmPhysics adds Coulomb friction
-            # with the coefficient the MJCF states (see _apply_sole_friction).
-            self._sole_friction = float(max(m.geom_friction[board, 0], m.geom_friction[is_plane, 0].max()))
-            self._board_normal = np.zeros(3)
-        else:
-            self._sole_friction = 0.0
         self._plane_board_pair = pair_table.reshape(-1)
         self._ngeom = m.ngeom
         self._ft_force_adr = m.sensor_adr[m.sensor("ft_force").id]
@@ -195,13 +199,24 @@ class ArmPhysics:
         self._tau_push = np.zeros(n)
         self._tau_friction = np.zeros(n)
         self._jacp_sole = np.zeros((3, n))
+        self._minv_jp_sole = np.zeros((3, n))
         self._zero3 = np.zeros(3)
         self._quat_cur = np.zeros(4)
         self._quat_des = np.zeros(4)
         self._rot_des = np.zeros(9)
         self._err = np.zeros(6)
+        self._cart_gains = np.zeros((3, 6))
+        self._apparent_mass = np.ones(6)  # kg and kg m^2 per task axis
+        self._null_damping = np.zeros((n, n))  # joint torque per joint velocity, null space only
+        self._sole_inverse_mass = np.zeros((3, 3))  # J M^-1 J^T of the tcp's linear motion
+        self._steps_until_refresh = 0
+        self._refresh_now = True
+        self._cart_terms_fresh = False
+        self._sole_terms_fresh = False
+        self._cart_gain_limits = np.vstack((MAX_CART_STIFFNESS, np.full(6, MAX_NORMALISED_DAMPING)))
         self._normal_force_n = 0.0
         self._pushes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._xfrc_dirty = True  # xfrc_applied may hold forces from the last step
         # Views into MjData's fixed buffers, made once: each attribute access
         # of the bindings builds a new array object, which adds up at 1 kHz.
         d = self._data
@@ -215,6 +230,8 @@ class ArmPhysics:
         ]
         self._instabilities_seen = 0
         self.reset()
+        # The board is static (no joints): its top-face normal, once, after the first kinematics.
+        self._board_normal = d.geom_xmat[board].reshape(3, 3)[:, 2].copy() if board >= 0 else np.zeros(3)
 
     # ------------------------------------------------------------------ state
     @property
@@ -261,6 +278,9 @@ class ArmPhysics:
         d.qvel[:] = 0.0
         self._pushes.clear()
         self._tau_push[:] = 0.0
+        self._tau_friction[:] = 0.0
+        self._steps_until_refresh = 0
+        self._cart_terms_fresh = self._sole_terms_fresh = False
         # Settle the derived quantities as if the arm were held at rest, so the
         # F/T sensor reads the static tool weight from the first cycle on.
         mujoco.mj_forward(m, d)
@@ -282,20 +302,25 @@ class ArmPhysics:
         jnt_damping; CART_IMP: cart_pos, cart_stiffness, cart_damping, add_tcp_ft.
         """
         mode = int(control_mode)
+        self._refresh_now = self._steps_until_refresh <= 0
+        self._steps_until_refresh = SLOW_TERMS_EVERY_STEPS - 1 if self._refresh_now else self._steps_until_refresh - 1
         if mode == CART_IMP:
             self._cartesian_impedance(cmd)
         elif mode == JNT_IMP:
+            self._cart_terms_fresh = False
             self._joint_impedance(cmd)
         elif mode == POSITION:
+            self._cart_terms_fresh = False
             self._joint_position(cmd)
         else:
             raise ArmPhysicsError(
                 f"unknown control mode {control_mode!r}: use {', '.join(f'{k} {v}' for k, v in CONTROL_MODES.items())}"
             )
         tau = self._tau
-        if not np.isfinite(tau).all():
+        if not math.isfinite(tau.sum()):  # one reduction catches any NaN or inf
             raise ArmPhysicsError("the command produced a non-finite joint torque (NaN or inf in the command?)")
-        np.clip(tau, -JOINT_MAX_TORQUE_NM, JOINT_MAX_TORQUE_NM, out=self._tau_applied)
+        np.maximum(tau, -JOINT_MAX_TORQUE_NM, out=self._tau_applied)
+        np.minimum(self._tau_applied, JOINT_MAX_TORQUE_NM, out=self._tau_applied)
         m, d = self._model, self._data
         self._qfrc_applied[:] = self._tau_applied
         self._apply_pushes()
@@ -325,8 +350,8 @@ class ArmPhysics:
         tau_add = _field(cmd, "add_jnt_trq", JOINT_COUNT)
         k = _field(cmd, "jnt_stiffness", JOINT_COUNT)
         zeta = _field(cmd, "jnt_damping", JOINT_COUNT)
-        k = np.clip(k, 0.0, MAX_JNT_STIFFNESS_NM_RAD)
-        zeta = np.clip(zeta, 0.0, MAX_NORMALISED_DAMPING)
+        k = np.minimum(np.maximum(k, 0.0), MAX_JNT_STIFFNESS_NM_RAD)
+        zeta = np.minimum(np.maximum(zeta, 0.0), MAX_NORMALISED_DAMPING)
         mujoco.mj_fullM(self._model, self._data, self._mass)
         inertia = self._mass.diagonal()
         damping = np.maximum(2.0 * zeta * np.sqrt(k * inertia), self._min_damping_rate * inertia)
@@ -338,52 +363,59 @@ class ArmPhysics:
     def _cartesian_impedance(self, cmd) -> None:
         m, d = self._model, self._data
         frame = _field(cmd, "cart_pos", 12)
-        k = np.clip(_field(cmd, "cart_stiffness", 6)[FRI_TO_XYZ], 0.0, MAX_CART_STIFFNESS)
-        zeta = np.clip(_field(cmd, "cart_damping", 6)[FRI_TO_XYZ], 0.0, MAX_NORMALISED_DAMPING)
-        wrench = _field(cmd, "add_tcp_ft", 6)[FRI_TO_XYZ]
+        # Stiffness, damping, force staged in one FRI-ordered array, reordered and
+        # clamped together (fewer small numpy calls per cycle; np.clip's wrapper is slow).
+        staged = self._cart_gains
+        staged[0] = _field(cmd, "cart_stiffness", 6)
+        staged[1] = _field(cmd, "cart_damping", 6)
+        staged[2] = _field(cmd, "add_tcp_ft", 6)
+        k, zeta, wrench = staged[:, FRI_TO_XYZ]
+        k, zeta = np.minimum(np.maximum(np.stack((k, zeta)), 0.0), self._cart_gain_limits)
 
         rot_t = self._tcp_rot.T
         jac, jac_t = self._jac, self._jac_t
         mujoco.mj_jacSite(m, d, jac[:3], jac[3:], self._tcp)
-        np.matmul(rot_t, jac[:3], out=jac_t[:3])
-        np.matmul(rot_t, jac[3:], out=jac_t[3:])
+        np.matmul(rot_t, jac.reshape(2, 3, JOINT_COUNT), out=jac_t.reshape(2, 3, JOINT_COUNT))
 
         # Pose error in the task frame: translation rotated in, rotation as the
         # rotation vector taking the current frame to the desired one.
-        np.matmul(rot_t, frame[[3, 7, 11]] - self._tcp_xpos, out=self._err[:3])
-        self._rot_des.reshape(3, 3)[:] = frame.reshape(3, 4)[:, :3]
+        np.matmul(rot_t, frame[_POSITION_IN_FRAME12] - self._tcp_xpos, out=self._err[:3])
+        self._rot_des[:] = frame[_ROTATION_IN_FRAME12]
         mujoco.mju_mat2Quat(self._quat_des, self._rot_des)
         mujoco.mju_normalize4(self._quat_des)
         mujoco.mju_mat2Quat(self._quat_cur, self._tcp_xmat)
         mujoco.mju_subQuat(self._err[3:], self._quat_des, self._quat_cur)
 
-        # Apparent mass per task axis: 1 / diag(J_t M^-1 J_t^T).
-        mujoco.mj_solveM(m, d, self._minv_jt, jac_t)
-        apparent_mass = 1.0 / (jac_t * self._minv_jt).sum(axis=1)
+        if self._refresh_now or not self._cart_terms_fresh:
+            self._refresh_cartesian_terms(jac_t)
+        apparent_mass = self._apparent_mass
         damping = np.maximum(
             2.0 * zeta * np.sqrt(k * apparent_mass), self._min_damping_rate * apparent_mass
         )
         task_wrench = k * self._err - damping * (jac_t @ self._qvel) + wrench
         np.matmul(task_wrench, jac_t, out=self._tau)
-        self._tau += self._null_space_damping(jac_t)
+        self._tau += self._null_damping @ self._qvel
         self._tau += self._bias
 
-    def _null_space_damping(self, jac_t: np.ndarray) -> np.ndarray:
-        """Joint damping -c M_ii qdot with its task-space part removed: damps only the elbow's self-motion.
+    def _refresh_cartesian_terms(self, jac_t: np.ndarray) -> None:
+        """Apparent mass per task axis and the null-space damping matrix at the current pose.
 
-        Projector I - J^T (J J^T)^-1 J, so the damping neither pulls on the
-        task axes nor changes a commanded force while the arm moves.
+        Apparent mass: 1 / diag(J_t M^-1 J_t^T). Null-space damping: joint
+        damping -c M_ii qdot through the projector I - J^T (J J^T)^-1 J, so it
+        damps only the elbow's self-motion and neither pulls on the task axes
+        nor changes a commanded force while the arm moves.
         """
-        mujoco.mj_fullM(self._model, self._data, self._mass)
-        damping = -(self._joint_damping_rate * self._mass.diagonal()) * self._qvel
+        m, d = self._model, self._data
+        mujoco.mj_solveM(m, d, self._minv_jt, jac_t)
+        np.reciprocal((jac_t * self._minv_jt).sum(axis=1), out=self._apparent_mass)
+        mujoco.mj_fullM(m, d, self._mass)
+        joint_damping = self._joint_damping_rate * self._mass.diagonal()
         gram = self._gram
         np.matmul(jac_t, jac_t.T, out=gram)
         gram.flat[::7] += _WRENCH_DLS_DAMPING
-        mujoco.mju_cholFactor(gram, 0.0)
-        task = np.empty(6)
-        mujoco.mju_cholSolve(task, gram, jac_t @ damping)
-        damping -= task @ jac_t
-        return damping
+        projector = np.eye(JOINT_COUNT) - jac_t.T @ np.linalg.solve(gram, jac_t)
+        np.multiply(projector, -joint_damping, out=self._null_damping)  # -P diag(c M_ii)
+        self._cart_terms_fresh = True
 
     # ------------------------------------------------------------------ external pushes
     def apply_external_wrench(self, site: str, force_n, torque_nm=(0.0, 0.0, 0.0)) -> None:
@@ -414,10 +446,14 @@ class ArmPhysics:
         self._update_push_torques()
 
     def _apply_pushes(self) -> None:
+        """Start this step's body forces: clear the last step's, then add the pushes."""
         d = self._data
-        d.xfrc_applied[:] = 0.0
+        if self._xfrc_dirty:
+            d.xfrc_applied[:] = 0.0
+            self._xfrc_dirty = False
         if not self._pushes:
             return
+        self._xfrc_dirty = True
         self._update_push_torques()
         for site_id, (force, torque) in self._pushes.items():
             body = self._model.site_bodyid[site_id]
@@ -441,6 +477,7 @@ class ArmPhysics:
         d = self._data
         self._tau_contact[:] = 0.0
         self._normal_force_n = 0.0
+        self._friction_limit_n = 0.0
         if d.ncon == 0:
             return
         # Constraint rows come as equality, friction, limit, then contact rows.
@@ -449,35 +486,60 @@ class ArmPhysics:
         np.matmul(d.efc_force[first:nefc], jac, out=self._tau_contact)
         if not self._has_board:
             return
-        geoms = d.contact.geom
-        address = d.contact.efc_address
+        contact = d.contact
+        geoms = contact.geom
+        address = contact.efc_address
         on_board = self._plane_board_pair[geoms[:, 0] * self._ngeom + geoms[:, 1]] & (address >= 0)
         # Elliptic cones: the first constraint row of a contact is its normal force.
-        self._normal_force_n = float(d.efc_force[address[on_board]].sum())
+        normal = d.efc_force[address[on_board]]
+        self._normal_force_n = float(normal.sum())
+        # MuJoCo mixes each pair's friction coefficient even for condim 1 contacts.
+        self._friction_limit_n = float(normal @ contact.friction[on_board, 0])
 
     def _apply_sole_friction(self) -> None:
         """Coulomb friction of the board on the sliding sole, at the tcp (on the sole, under the iron).
 
-        f = -mu N v_t / sqrt(|v_t|^2 + v_eps^2), N from the last step; the
+        MuJoCo's own soft friction makes a sliding sole hop (the normal force
+        chatters between 0 and twice its mean, whatever the solver settings),
+        so sole and board have condim 1 in the MJCF and the friction is added here.
+
+        f = -(sum mu_i N_i) v_t / sqrt(|v_t|^2 + v_eps^2), N_i from the last step; the
         regularisation v_eps makes it a stiff damper near rest (MuJoCo's own
-        friction creeps as well: no true stiction).
+        friction creeps as well: no true stiction), its slope capped for
+        stability by the sole's apparent mass.
         """
         self._tau_friction[:] = 0.0
-        normal_force = self._normal_force_n
-        if normal_force <= 0.0:
+        friction_limit = self._friction_limit_n  # sum of mu_i N_i over the sole's contacts
+        if friction_limit <= 0.0:
+            self._sole_terms_fresh = False
             return
         m, d = self._model, self._data
         mujoco.mj_jacSite(m, d, self._jacp_sole, None, self._tcp)
         velocity = self._jacp_sole @ self._qvel
         normal = self._board_normal
-        normal[:] = d.geom_xmat[self._board_geom_id].reshape(3, 3)[:, 2]
         velocity -= (velocity @ normal) * normal
-        scale = -self._sole_friction * normal_force / np.sqrt(velocity @ velocity + SOLE_FRICTION_V_EPS_M_S**2)
-        force = scale * velocity
+        slope = friction_limit / math.sqrt(float(velocity @ velocity) + SOLE_FRICTION_V_EPS_M_S**2)
+        # Near rest the friction is an explicit damper; keep it below half the
+        # rate that would reverse the sole's velocity within one step.
+        # 1 / apparent mass of the sole along its sliding direction: u^T (J M^-1 J^T) u;
+        # near rest the tangential trace, which bounds it for every direction.
+        inverse_mass = self._sole_inverse_mass
+        if self._refresh_now or not self._sole_terms_fresh:
+            mujoco.mj_solveM(m, d, self._minv_jp_sole, self._jacp_sole)
+            np.matmul(self._minv_jp_sole, self._jacp_sole.T, out=inverse_mass)
+            self._sole_terms_fresh = True
+        speed_sq = float(velocity @ velocity)
+        if speed_sq > 1e-12:
+            inverse_mass_along = float(velocity @ inverse_mass @ velocity) / speed_sq
+        else:
+            inverse_mass_along = float(inverse_mass.trace() - normal @ inverse_mass @ normal)
+        slope = min(slope, 0.5 / (inverse_mass_along * m.opt.timestep))
+        force = -slope * velocity
         moment = np.zeros(3)
         mujoco.mju_cross(moment, self._tcp_xpos - d.xipos[self._plane_body], force)
         d.xfrc_applied[self._plane_body, :3] += force
         d.xfrc_applied[self._plane_body, 3:] += moment
+        self._xfrc_dirty = True
         mujoco.mj_applyFT(m, d, force, self._zero3, self._tcp_xpos, self._plane_body, self._tau_friction)
 
     def contact_normal_force_n(self) -> float:
@@ -514,10 +576,8 @@ class ArmPhysics:
 
         Expects self._jac to hold the current world-frame tcp Jacobian.
         """
-        rot_t = self._tcp_rot.T
         jac_t = self._jac_t
-        np.matmul(rot_t, self._jac[:3], out=jac_t[:3])
-        np.matmul(rot_t, self._jac[3:], out=jac_t[3:])
+        np.matmul(self._tcp_rot.T, self._jac.reshape(2, 3, JOINT_COUNT), out=jac_t.reshape(2, 3, JOINT_COUNT))
         gram = self._gram
         np.matmul(jac_t, jac_t.T, out=gram)
         gram.flat[::7] += _WRENCH_DLS_DAMPING

@@ -23,6 +23,10 @@ JOINT_LIMITS_RAD = np.deg2rad(np.array([170.0, 120.0, 170.0, 120.0, 170.0, 120.0
 JOINT_MAX_TORQUE_NM = np.array([176.0, 176.0, 100.0, 100.0, 100.0, 38.0, 38.0])
 
 
+class KinematicsError(ValueError):
+    """Joint angles or a frame of the wrong shape."""
+
+
 def dh_transform(q_rad: float, d_m: float, alpha_rad: float) -> np.ndarray:
     """Homogeneous 4x4 Rz(q) Tz(d) Rx(alpha) (standard DH with a = 0)."""
     cq, sq = np.cos(q_rad), np.sin(q_rad)
@@ -41,7 +45,7 @@ def dh_flange_pose(q_rad) -> np.ndarray:
     """Flange frame in the base frame (4x4) for joint angles q (7, rad)."""
     q = np.asarray(q_rad, dtype=float)
     if q.shape != (JOINT_COUNT,):
-        raise ValueError(f"q_rad must have shape (7,), got {q.shape}")
+        raise KinematicsError(f"q_rad must have shape (7,), got {q.shape}")
     pose = np.eye(4)
     for qi, di, ai in zip(q, DH_D_M, DH_ALPHA_RAD):
         pose = pose @ dh_transform(qi, di, ai)
@@ -60,7 +64,7 @@ def pose_from_frame12(frame12) -> np.ndarray:
     """4x4 pose from an FRI 3x4 [R|p] row-major 12-vector."""
     flat = np.asarray(frame12, dtype=float)
     if flat.shape != (12,):
-        raise ValueError(f"an FRI frame has 12 values, got shape {flat.shape}")
+        raise KinematicsError(f"an FRI frame has 12 values, got shape {flat.shape}")
     pose = np.eye(4)
     pose[:3, :4] = flat.reshape(3, 4)
     return pose

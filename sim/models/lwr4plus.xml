@@ -10,8 +10,8 @@
     rotated by joint i about its z axis; the child body of link i sits at
     Tz(d_i) Rx(alpha_i). sim/kinematics.py holds the same table and the
     tests compare both.
-  - Joint ranges A1..A6: +-170, +-120, +-170, +-120, +-170, +-120, +-170 deg
-    (open LWR description, HARDWARE.md section 3).
+  - Joint ranges A1, A2, E1, A3, A4, A5, A6: +-170, +-120, +-170, +-120,
+    +-170, +-120, +-170 deg (open LWR description, HARDWARE.md section 3).
   - Link masses: C. Gaz, F. Flacco, A. De Luca, "Extracting feasible robot
     parameters from dynamic coefficients using nonlinear optimization
     methods", ICRA 2016: 4.19, 4.30, 3.66, 2.38, 1.70, 0.40, 0.65 kg.
@@ -21,8 +21,8 @@
     construction, triangle inequality holds).
   - Joint armature 0.05 kg m^2 (reflected rotor inertia, ESTIMATED; it also
     keeps a J^T impedance law at 1 kHz from chattering on the light wrist),
-    viscous damping and Coulomb friction (frictionloss) are parameters: no
-    identified LWR joint friction is public.
+    viscous damping (0.2 Nm s/rad) and Coulomb friction (frictionloss
+    0.05 Nm) are parameters: no identified LWR joint friction is public.
   - Tool (ESTIMATED dimensions): aluminium plate on the flange carrying the
     knob and the handle a person pushes; ATI Mini45 (diameter 45 mm, height
     15.7 mm, sensing origin 6.9 mm above the tool-side face; ATI data
@@ -148,6 +148,11 @@
     <torque name="ft_torque" site="ft_site"/>
   </sensor>
 
+  <!-- home: A1 = E1 = A4 = A6 = 0, A2 = -50.15, A3 = 91.33, A5 = -38.52 deg
+       (planar IK, elbow up): tcp at (0.55, 0, 0.08) m in the base frame with the
+       tool frame aligned to the base frame, i.e. in scene_planing.xml the sole is
+       5 cm above the board's top face (z = 0.03 m), parallel to it, over its centre,
+       and the plane points along the board (+y). -->
   <keyframe>
     <key name="home" qpos="0 -0.875278 0 1.593935 0 -0.67238 0"/>
   </keyframe>

@@ -340,9 +340,10 @@ def test_scene_without_the_tool_is_rejected_by_name(tmp_path):
         ArmPhysics(str(broken))
 
 
-def test_a_planing_stroke_keeps_the_normal_force_steady_and_feels_coulomb_friction(arm):
+@pytest.mark.parametrize("press_n", [20.0, 250.0])
+def test_a_planing_stroke_keeps_the_normal_force_steady_and_feels_coulomb_friction(arm, press_n):
     home = arm.tcp_pose()
-    cmd = cart_command(home, stiffness=(4000, 4000, 0, 300, 300, 300), force=(0, 0, -20.0, 0, 0, 0))
+    cmd = cart_command(home, stiffness=(4000, 4000, 0, 300, 300, 300), force=(0, 0, -press_n, 0, 0, 0))
     run(arm, cmd, CART_IMP, 1.0)
     at_rest_sensor = arm.sensor_wrench()
     forces, sensor_y = [], []
@@ -354,7 +355,7 @@ def test_a_planing_stroke_keeps_the_normal_force_steady_and_feels_coulomb_fricti
         if i >= 300:
             forces.append(arm.contact_normal_force_n())
             sensor_y.append((arm.sensor_rotation() @ (arm.sensor_wrench()[:3] - at_rest_sensor[:3]))[1])
-    assert np.mean(forces) == pytest.approx(20.0, rel=0.05)
-    assert np.ptp(forces) < 0.5  # no hopping of the sole
+    assert np.mean(forces) == pytest.approx(press_n, rel=0.05)
+    assert np.ptp(forces) < 0.02 * press_n  # no hopping of the sole
     # The board drags the sole back (-y) with mu N, mu = 0.3 in the scene.
     assert np.mean(sensor_y) == pytest.approx(-0.3 * np.mean(forces), rel=0.05)

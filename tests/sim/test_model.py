@@ -6,7 +6,16 @@ import numpy as np
 import pytest
 
 from sim.arm_physics import MODELS_DIR, SCENES
-from sim.kinematics import DH_ALPHA_RAD, DH_D_M, JOINT_LIMITS_RAD, dh_flange_pose, dh_transform
+from sim.kinematics import (
+    DH_ALPHA_RAD,
+    DH_D_M,
+    JOINT_LIMITS_RAD,
+    KinematicsError,
+    dh_flange_pose,
+    dh_transform,
+    frame12_from_pose,
+    pose_from_frame12,
+)
 
 GAZ_2016_LINK_MASSES_KG = [4.19, 4.30, 3.66, 2.38, 1.70, 0.40, 0.65]
 LINKS = [f"link{i}" for i in range(1, 8)]
@@ -136,3 +145,14 @@ def test_gravity_at_stretched_up_pose_vanishes_and_horizontal_arm_is_total_momen
     # Holding a backward-leaning arm takes a torque that turns it forward: about
     # -y that is negative.
     assert data.qfrc_bias[1] == pytest.approx(-moment, rel=1e-12)
+
+
+def test_fri_frame_round_trip_and_shape_errors():
+    pose = dh_flange_pose(np.array([0.1, -0.4, 0.3, 1.2, -0.2, 0.5, 0.9]))
+    frame = frame12_from_pose(pose)
+    np.testing.assert_array_equal(frame[[3, 7, 11]], pose[:3, 3])  # [R|p] row-major
+    np.testing.assert_array_equal(pose_from_frame12(frame), pose)
+    with pytest.raises(KinematicsError, match="12 values"):
+        pose_from_frame12(np.zeros(9))
+    with pytest.raises(KinematicsError, match=r"shape \(7,\)"):
+        dh_flange_pose(np.zeros(6))
