@@ -3,8 +3,8 @@
 Each visible geom (box, capsule, cylinder, sphere, plane) becomes a Viser
 primitive under a frame per geom; ``update(q_rad)`` runs MuJoCo's forward
 kinematics on a private MjData and moves those frames. A capsule is drawn as
-a cylinder with two end spheres. Meshes are not used by the project's models
-and are skipped.
+a cylinder with two end spheres. Meshes, height fields and SDFs are not used by
+the project's models and are skipped.
 """
 from __future__ import annotations
 
@@ -12,7 +12,14 @@ import mujoco
 import numpy as np
 import viser
 
-_SKIPPED = {mujoco.mjtGeom.mjGEOM_MESH, mujoco.mjtGeom.mjGEOM_HFIELD, mujoco.mjtGeom.mjGEOM_SDF}
+# Plain ints: numpy's int32 geom types do not compare equal to pybind enums inside `in`.
+_BOX, _SPHERE, _CAPSULE, _CYLINDER, _ELLIPSOID, _PLANE = (
+    int(g) for g in (
+        mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE,
+        mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_ELLIPSOID, mujoco.mjtGeom.mjGEOM_PLANE,
+    )
+)
+_DRAWN = {_BOX, _SPHERE, _CAPSULE, _CYLINDER, _ELLIPSOID, _PLANE}
 
 
 def _rgb(rgba) -> tuple[int, int, int]:
@@ -37,8 +44,7 @@ class ModelScene:
         self._frames: list[tuple[int, viser.FrameHandle]] = []
         mujoco.mj_forward(model, self._data)
         for g in range(model.ngeom):
-            kind = model.geom_type[g]
-            if kind in _SKIPPED or model.geom_rgba[g][3] == 0:
+            if int(model.geom_type[g]) not in _DRAWN or model.geom_rgba[g][3] == 0:
                 continue
             name = f"{root}/geom{g}"
             frame = scene.add_frame(name, show_axes=False)
@@ -48,25 +54,25 @@ class ModelScene:
 
     def _add_primitive(self, scene: viser.SceneApi, name: str, g: int) -> None:
         m = self._model
-        kind = m.geom_type[g]
+        kind = int(m.geom_type[g])
         size = m.geom_size[g]
         color = _rgb(m.geom_rgba[g])
         opacity = float(m.geom_rgba[g][3]) if m.geom_rgba[g][3] < 1 else None
-        if kind == mujoco.mjtGeom.mjGEOM_BOX:
+        if kind == _BOX:
             scene.add_box(f"{name}/box", color=color, dimensions=tuple(2 * size), opacity=opacity)
-        elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+        elif kind == _SPHERE:
             scene.add_icosphere(f"{name}/sphere", radius=float(size[0]), color=color, opacity=opacity)
-        elif kind in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_CAPSULE):
+        elif kind in (_CYLINDER, _CAPSULE):
             radius, half = float(size[0]), float(size[1])
             scene.add_cylinder(f"{name}/body", radius=radius, height=2 * half, color=color, opacity=opacity)
-            if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            if kind == _CAPSULE:
                 for i, z in enumerate((-half, half)):
                     scene.add_icosphere(
                         f"{name}/cap{i}", radius=radius, color=color, position=(0.0, 0.0, z), opacity=opacity
                     )
-        elif kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+        elif kind == _ELLIPSOID:
             scene.add_icosphere(f"{name}/ellipsoid", radius=1.0, scale=tuple(size), color=color, opacity=opacity)
-        elif kind == mujoco.mjtGeom.mjGEOM_PLANE:
+        elif kind == _PLANE:
             extent = size[:2] if size[0] > 0 else (2.0, 2.0)
             scene.add_box(f"{name}/plane", color=color, dimensions=(2 * extent[0], 2 * extent[1], 0.002))
 
