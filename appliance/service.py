@@ -369,6 +369,30 @@ class Appliance:
         else:
             control.push("handle", force.tolist(), [0.0, 0.0, 0.0])
 
+    def run_scripted_demonstrator(
+        self, board: str, seed: int = 0, name: str = "", progress: Progress | None = None
+    ) -> EpisodeInfo:
+        """Emulator only: the virtual demonstrator guides the arm in teach mode
+        through one planing stroke on ``board`` while it is recorded."""
+        from sim.demonstrator import DemonstratorError, ScriptedDemonstrator
+
+        control = self.emulator_control()
+        self.set_mode("teach")
+        self.wait_connected()
+        self.start_recording(name or f"scripted {board}", "planing", board,
+                             metadata={"demonstrator": "scripted", "seed": seed})
+        report = (lambda phase, fraction: progress(fraction, phase)) if progress else None
+        try:
+            summary = ScriptedDemonstrator(control, board, seed=seed).run(report)
+        except (DemonstratorError, ValueError) as exc:
+            self.stop_recording()
+            self.set_mode("hold")
+            raise UserError(f"the scripted demonstration failed: {exc}") from None
+        info = self.stop_recording()
+        self.store.label_episode(info.episode_id, info.name, tags=["scripted", f"stroke:{(summary.get('stroke') or {}).get('outcome', 'none')}"])
+        self.set_mode("hold")
+        return info
+
     # --- export -----------------------------------------------------------------
     def export(self, fmt: str, out_dir: str, episode_ids: list[int] | None, progress: Progress | None = None) -> str:
         from recorder.export import export_episodes, no_progress

@@ -35,9 +35,11 @@ import numpy as np
 
 from drivers.fri.codec import FriState
 from drivers.lifecycle import end_with_parent
+from sim.demonstrator import EmulatedHand
 from sim.control import DEFAULT_CONTROL_PORT, LOOPBACK, ControlRequestError, ControlServer, EmulatorControlError
 from sim.faults import FaultConfig, FaultConfigError, FaultyPath
 from sim.krc import Krc, KrcConfig, KrcConfigError
+from sim.krc_quality import QualityConfig
 from sim.planing_emulation import PLANING_OPS, PlaningEmulation, handle_planing_request
 
 DEFAULT_REMOTE = ("127.0.0.1", 49938)
@@ -94,8 +96,16 @@ class EmulatorConfig:
             raise EmulatorError(f"krc.cycle_s ({self.krc.cycle_s}) disagrees with cycle_ms ({self.cycle_ms})")
 
     def krc_config(self) -> KrcConfig:
+        """The KRC settings; in lockstep the link quality is graded against the
+        lockstep timeout, since the emulated cycle then waits for the answer
+        and a late answer on a busy host is not a timing failure of the link."""
         try:
-            return self.krc or KrcConfig(cycle_s=self.cycle_ms / 1000.0)
+            if self.krc is not None:
+                return self.krc
+            cycle_s = self.cycle_ms / 1000.0
+            if self.lockstep:
+                return KrcConfig(cycle_s=cycle_s, quality=QualityConfig.for_cycle(max(cycle_s, self.lockstep_timeout_s)))
+            return KrcConfig(cycle_s=cycle_s)
         except KrcConfigError as exc:
             raise EmulatorError(str(exc)) from None
 
@@ -218,6 +228,7 @@ class Emulator:
         self._stop_requested = False
         self.wall_time_s = 0.0
         self.planing = None  # sim.planing_emulation.PlaningEmulation, made on the first planing request
+        self.hand = None  # sim.demonstrator.EmulatedHand, made on the first hand_set
 
     # ----- addresses -------------------------------------------------------
 
@@ -345,8 +356,14 @@ class Emulator:
             gc.unfreeze()
 
     def _advance(self) -> bytes:
+        # Answers that arrived while this process was not scheduled are still
+        # in the socket: take them (with their kernel arrival stamps) before
+        # the grading settles overdue measurements, or they count as misses.
+        self._drain_fri()
         t0 = perf_counter()
-        planing = self.planing
+        hand, planing = self.hand, self.planing
+        if hand is not None and hand.engaged:
+            hand.before_cycle()  # the demonstrator's pushes for this cycle's physics steps
         if planing is not None and planing.active:
             planing.before_cycle()  # the blade's forces for this cycle's physics steps
         wire = self.krc.advance(t0)
@@ -457,6 +474,14 @@ class Emulator:
             "wall_time_s": wall,
         }
 
+    def _light_truth(self) -> dict:
+        p = self.physics
+        return {
+            "sim_time_s": self.krc.sim_time_s,
+            "tcp_pose": np.asarray(p.tcp_pose(), dtype=float).tolist(),
+            "contact_normal_force_n": float(p.contact_normal_force_n()),
+        }
+
     def set_faults(self, path: str, config: FaultConfig) -> None:
         """Set fault injection on the "msr", "cmd" or "both" paths."""
         if path not in ("msr", "cmd", "both"):
@@ -480,6 +505,13 @@ class Emulator:
         if op == "clear_push":
             self.physics.clear_external_wrench()
             return None
+        if op == "hand_set":  # the virtual demonstrator's hand (sim/demonstrator.py)
+            if self.hand is None:
+                self.hand = EmulatedHand(self.physics)
+            self.hand.set(req)
+            return self._light_truth()
+        if op == "hand_state":
+            return self._light_truth()
         if op == "truth":
             return self.truth()
         if op == "set_fault":
@@ -500,7 +532,7 @@ class Emulator:
                 self.planing = PlaningEmulation(self.physics)
             return handle_planing_request(self.planing, op, req)
         raise ControlRequestError(
-            f"unknown op {op!r}; known: ping, push, clear_push, truth, set_fault, set_power, stats, shutdown, "
+            f"unknown op {op!r}; known: ping, push, clear_push, hand_set, hand_state, truth, set_fault, set_power, stats, shutdown, "
             + ", ".join(PLANING_OPS)
         )
 

@@ -43,27 +43,56 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--strokes-up", type=int, default=10, help="strokes per updated policy (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the exploration noise (and the simulation)")
     parser.add_argument("--simulated", action="store_true",
-                        help="plane with the in-process cutting model instead of the robot")
+                        help="plane with the in-process cutting model instead of the robot (default: the emulator "
+                             "over the real FRI/CAN path, lockstep; without --demo it first records a scripted one)")
     parser.add_argument("--new", action="store_true", help="start a new session even if an unfinished one matches")
-    parser.add_argument("--data-dir", default=None, help="data directory (store, reports)")
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
-    if not args.simulated:
-        raise UserError("the robot/emulator path of `appliance improve` is not wired yet: use --simulated")
     settings = SessionSettings(strokes_ip=args.strokes_ip, strokes_exp=args.strokes_exp,
                                strokes_up=args.strokes_up, seed=args.seed).validated()
     data_dir = resolve_data_dir(args.data_dir)
-    with SessionStore(data_dir) as store:
-        session = _open_session(store, args, settings)
-        state_path = data_dir / "trials" / f"session-{session.session_id}" / "simulated_board.npz"
-        runner = SimulatedStrokeRunner(session.board, seed=args.seed, state_path=state_path)
-        source = scale_weight_source if args.auto_scale else _prompt_weight
-        report = run_session(session, runner, source, progress=_show_progress)
-        print(format_row(report.rows[0]), file=sys.stderr)
-        print(report.json_path)
+    source = scale_weight_source if args.auto_scale else _prompt_weight
+    if args.simulated:
+        with SessionStore(data_dir) as store:
+            session = _open_session(store, args, settings)
+            state_path = data_dir / "trials" / f"session-{session.session_id}" / "simulated_board.npz"
+            runner = SimulatedStrokeRunner(session.board, seed=args.seed, state_path=state_path)
+            report = run_session(session, runner, source, progress=_show_progress)
+    else:
+        report = _run_on_robot(args, settings, data_dir, source)
+    print(format_row(report.rows[0]), file=sys.stderr)
+    print(report.json_path)
     return 0
+
+
+def _run_on_robot(args: argparse.Namespace, settings: SessionSettings, data_dir, source):
+    """Every stroke over the real FRI/CAN path: the emulator (lockstep) unless a robot is configured."""
+    from appliance.service import Appliance
+    from appliance.trials.emulator_runner import EmulatorStrokeRunner
+
+    config = args.app_config
+    emulated = config.robot.hardware == "emulator"
+    if not emulated:
+        raise UserError("strokes on a real KRC need a lab stroke runner that this version does not have yet; "
+                        "use the emulator (robot.hardware = \"emulator\") or --simulated")
+    with Appliance(config, data_dir, lockstep=True) as app:
+        app.set_mode("hold")
+        app.wait_connected()
+        app.tare()
+        existing = None if args.new else find_unfinished_session(app.store, args.board, args.demo, settings)
+        if existing is None and args.demo is None:
+            print("recording a demonstration with the scripted demonstrator ...", file=sys.stderr)
+            info = app.run_scripted_demonstrator(args.board, seed=args.seed,
+                                                 progress=lambda f, m: _show_progress(f, f"demonstration: {m}"))
+            args.demo = info.episode_id
+            print(f"demonstration: episode {info.episode_id}, {info.duration_s:.1f} s, peak {info.peak_force_n:.1f} N",
+                  file=sys.stderr)
+        session = _open_session(app.store, args, settings)
+        state_path = data_dir / "trials" / f"session-{session.session_id}" / "emulated_board.npz"
+        runner = EmulatorStrokeRunner(app, session.board, seed=args.seed, state_path=str(state_path))
+        return run_session(session, runner, source, progress=_show_progress)
 
 
 def _open_session(store: SessionStore, args: argparse.Namespace, settings: SessionSettings) -> PlaningSession:

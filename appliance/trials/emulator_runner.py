@@ -42,6 +42,7 @@ from sim.planing_emulation import PlaningControl
 STROKE_STIFFNESS = (4000.0, 4000.0, 0.0, 200.0, 200.0, 200.0)  # N/m x3, Nm/rad x3: z (normal) force-controlled
 APPROACH_SPEED_M_S = 0.15
 MIN_MOVE_S = 0.4
+MOVE_ATTEMPTS = 3  # approach and lift moves are re-planned after a link-quality drop out of CMD
 CONTROL_PERIOD_S = 0.001
 
 
@@ -191,14 +192,20 @@ class EmulatorStrokeRunner(StrokeRunner):
         return self.app.client.status().msr_cart_pos.reshape(3, 4).copy()
 
     def _move(self, goal: np.ndarray, stiffness=DEFAULT_STIFFNESS) -> None:
-        start = self._current_frame()
-        distance = float(np.linalg.norm(goal[:, 3] - start[:, 3]))
-        duration = max(MIN_MOVE_S, 1.875 * distance / APPROACH_SPEED_M_S)  # peak speed of minimum jerk
-        points = point_to_point(start, goal, duration, CONTROL_PERIOD_S, stiffness)
-        final = self._execute(points, duration + 10.0)
-        if final.trajectory_state != TrajectoryState.DONE:
-            raise EmulatorRunnerError(f"the move ended {final.trajectory_state.name.lower()}"
-                                      + (f": {final.error}" if final.error else ""))
+        """A minimum-jerk move to ``goal`` (3x4); re-planned from where the arm is if the KRC drops out of CMD."""
+        for _ in range(MOVE_ATTEMPTS):
+            start = self._current_frame()
+            distance = float(np.linalg.norm(goal[:, 3] - start[:, 3]))
+            duration = max(MIN_MOVE_S, 1.875 * distance / APPROACH_SPEED_M_S)  # peak speed of minimum jerk
+            points = point_to_point(start, goal, duration, CONTROL_PERIOD_S, stiffness)
+            final = self._execute(points, duration + 10.0)
+            if final.trajectory_state == TrajectoryState.DONE:
+                return
+            if final.trajectory_state not in (TrajectoryState.ABORTED_FRI, TrajectoryState.ABORTED_LINK_LOSS):
+                break
+            self._recover()
+        raise EmulatorRunnerError(f"the move ended {final.trajectory_state.name.lower()}"
+                                  + (f": {final.error}" if final.error else ""))
 
     def _approach(self, first_point) -> None:
         target = first_point["cart_pos"].reshape(3, 4).copy()
@@ -224,6 +231,7 @@ class EmulatorStrokeRunner(StrokeRunner):
         """Stream ``points`` and wait until the trajectory ends; returns the final LinkStatus."""
         app = self.app
         client = app.client
+        app.wait_connected(10.0)  # the KRC may have left CMD for a moment (link quality)
         try:
             trajectory_id = client.execute(points)
         except Exception as exc:  # TrajectoryRejected, LinkCommandError: a clear message either way

@@ -64,6 +64,7 @@ _SEQ_PAIR = struct.Struct("<HH")
 _STATE_QUALITY = struct.Struct("<HH")  # @144
 _POWER_CONTROL = struct.Struct("<HH")  # @180
 _KRC_TIME = struct.Struct("<f")  # @140
+_SAMPLE_TIME = struct.Struct("<f")  # desiredMsrSampleTime @148
 _TIMESPEC = struct.Struct("@qq")
 #: SO_TIMESTAMPNS (Linux 35): the kernel stamps each datagram's arrival, so the
 #: latency counts the time a measurement waited for this process to wake up.
@@ -73,6 +74,7 @@ _RX_BYTES = 4096  # larger datagrams arrive truncated and are dropped as wrong-s
 _CART_IMP_FLAGS = int(FLAGS_FOR_CONTROL[ControlMode.CART_IMP])
 _FLAGS_BY_CONTROL = [int(FLAGS_FOR_CONTROL.get(c, 0)) for c in ControlMode]
 _MOTION_MODES = (LinkMode.HOLD, LinkMode.TEACH, LinkMode.EXECUTE)
+_COMPLIANT_STIFFNESS_N_M = 1.0  # below this a translation axis counts as free (force control)
 
 
 class LinkError(RuntimeError):
@@ -196,6 +198,11 @@ class FriLink:
         self._last_krc_seq = -1
         self._peer = None
         self._last_arrival = 0.0
+        # Trajectories play on the KRC's clock: measurement cycles counted by
+        # sendSeqCount (lost ones included) times desiredMsrSampleTime. It is
+        # the wall clock with a real KRC, and the simulated clock when a
+        # lockstep emulator runs faster or slower than real time.
+        self._krc_clock_s = 0.0
         self.link_lost = False
         self._resume_hold = False
         self._sticky_flags = 0
@@ -275,6 +282,7 @@ class FriLink:
         return ControlResult.OK
 
     def start_trajectory(self, trajectory_id: int, cursor: int, count: int, now_s: float | None = None) -> ControlResult:
+        """Play a trajectory from the setpoint ring; ``now_s`` on the KRC clock (default: now)."""
         if self.mode == LinkMode.STOPPED:
             return ControlResult.ESTOP_LATCHED
         if self._execute is None:
@@ -283,7 +291,7 @@ class FriLink:
             return ControlResult.NOT_COMMANDING
         if self.mode == LinkMode.EXECUTE:
             self._abort_trajectory(TrajectoryState.ABORTED_MODE)
-        now = time.monotonic() if now_s is None else now_s
+        now = self._krc_clock_s if now_s is None else now_s
         if self._execute.start(trajectory_id, cursor, count, now) is not None:
             return ControlResult.BAD_TRAJECTORY
         self.mode = LinkMode.EXECUTE
@@ -354,20 +362,27 @@ class FriLink:
                 self._resume_hold = True
         return self.link_lost
 
-    def _track_sequence(self, krc_seq: int) -> None:
+    def _track_sequence(self, krc_seq: int) -> int:
+        """Count lost and out-of-order measurements; returns the KRC cycles
+        since the last in-order measurement (0 for an out-of-order one)."""
         last = self._last_krc_seq
+        gap = 1
         if last >= 0:
             gap = (krc_seq - last) & 0xFFFF
             if gap == 0 or gap > 0x8000:
                 self.stats.count(Counter.OUT_OF_ORDER)
-                return
+                return 0
             if gap > 1:
                 self.stats.count(Counter.LOST_MEASUREMENTS, gap - 1)
         self._last_krc_seq = krc_seq
+        return gap
 
     def _answer(self, krc_seq: int, addr, arrival: float, stamp_real: float) -> None:
         rx = self._rx
-        self._track_sequence(krc_seq)
+        cycles = self._track_sequence(krc_seq)
+        if cycles:
+            cycle_s = _SAMPLE_TIME.unpack_from(rx, 148)[0]
+            self._krc_clock_s += cycles * (cycle_s if cycle_s > 0.0 else 0.001)
         state, quality = _STATE_QUALITY.unpack_from(rx, 144)
         power, control = _POWER_CONTROL.unpack_from(rx, 180)
         self.fri_state, self.quality, self.control, self.power = state, quality, control, power
@@ -402,7 +417,7 @@ class FriLink:
 
         self._handshake(mode, state, quality)
         if commanding and mode != LinkMode.MONITOR:
-            flags |= self._command_motion(mode, arrival)
+            flags |= self._command_motion(mode, self._krc_clock_s)
             self._c_flags[...] = _CART_IMP_FLAGS
         else:
             self._mirror(mode)
@@ -456,7 +471,8 @@ class FriLink:
             self._c_damp[...] = self._hold.damping
 
     def _command_motion(self, mode: LinkMode, now_s: float) -> int:
-        """Fill the command from the active source and the guards; returns SafetyFlag bits."""
+        """Fill the command from the active source and the guards (``now_s``:
+        the KRC clock); returns SafetyFlag bits."""
         flags = 0
         target = self._target
         msr_cart = self._m_msr_cart
@@ -507,7 +523,16 @@ class FriLink:
         return flags
 
     def _finish_execute(self, state: ExecuteState) -> None:
-        """The trajectory ended (done, stalled, broken): hold the measured pose."""
+        """The trajectory ended: hold its final point (done) or the last
+        commanded pose (stalled, broken), except along the translation axes
+        that were compliant (stiffness ~0, e.g. z while pressing), where the
+        hold takes the measured position instead of pulling the arm toward
+        a setpoint it was never meant to reach. The setpoint then ramps
+        there under the per-cycle step bound: no jump."""
+        anchor = self._hold.anchor
+        anchor[:] = self._target.cart_pos if state == ExecuteState.DONE else self._setpoint
+        self._relax_compliant_axes(anchor)
+        clamp_to_workspace(anchor, self.limits)
         if state == ExecuteState.DONE:
             self._trajectory_state = TrajectoryState.DONE
         elif state == ExecuteState.STALLED:
@@ -518,9 +543,19 @@ class FriLink:
         self._execute.stop()
         self.mode = LinkMode.HOLD
         self._sticky_flags = SafetyFlag.WATCHDOG_HOLD if state == ExecuteState.STALLED else 0
-        self._hold.set_anchor(self._m_msr_cart)
-        self._setpoint[:] = self._m_msr_cart
         self._need_anchor = False
+
+    def _relax_compliant_axes(self, frame: np.ndarray) -> None:
+        """Move ``frame`` (12, in place) to the measured position along the
+        task-frame translation axes last commanded with zero stiffness."""
+        compliant = self._c_stiff[:3] < _COMPLIANT_STIFFNESS_N_M
+        if not compliant.any():
+            return
+        f = frame.reshape(3, 4)
+        rotation = f[:, :3]
+        offset_task = rotation.T @ (self._m_msr_cart.reshape(3, 4)[:, 3] - f[:, 3])
+        offset_task[~compliant] = 0.0
+        f[:, 3] += rotation @ offset_task
 
     def _poll_ft(self):
         """The F/T reply to last cycle's poll (or None), then the next poll.

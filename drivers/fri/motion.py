@@ -11,8 +11,9 @@ the KRC's current command instead.
 - TeachSource: zero stiffness, the setpoint follows the measured pose so a
   later hold starts where the arm was left (gravity compensation by the KRC).
 - ExecuteSource: plays SETPOINT_DTYPE points streamed through a shared
-  ring, by their t_s against the host clock; reports DONE at the end and
-  STALLED when the stream runs dry or stalls (the link then holds).
+  ring, by their t_s against the clock it is given (the link gives the
+  KRC's cycle clock); reports DONE at the end and STALLED when the stream
+  runs dry or stalls (the link then holds).
 """
 from __future__ import annotations
 

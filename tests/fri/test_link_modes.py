@@ -54,7 +54,7 @@ def test_execute_streams_pose_force_and_per_axis_stiffness(bench):
     # the commanded x is the point in use (within float32)
     np.testing.assert_allclose(executing["setpoint_cart_pos"][:, 3], 0.5 + 0.0001 * idx, atol=1e-6)
     assert np.all(executing["trajectory_id"] == 1)
-    # done: holds the measured pose with the hold stiffness, no force
+    # done: holds the final point with the hold stiffness, no force
     cmd = bench.cycle()
     np.testing.assert_allclose(cmd["cart_stiffness"][:3], 2000)
     np.testing.assert_array_equal(cmd["add_tcp_ft"], 0.0)
