@@ -1,6 +1,6 @@
 """The guided wrist calibration: tool load (mass, centre of mass, F/T biases).
 
-``run_calibration(app, frames, settings, data_dir)`` starts from the pose the
+``run_calibration(app, frames, data_dir, settings)`` starts from the pose the
 arm holds, optionally lifts it clear of the table, then visits a set of
 sensor orientations (a cone of ``tilt_deg`` around the start orientation, or
 the +-axis set where the tilt allows it). Every move is a minimum-jerk
@@ -31,9 +31,10 @@ import numpy as np
 from appliance.errors import UserError
 from calibration.errors import CalibrationError
 from calibration.frames import WristFrames, invert_transform
-from calibration.store import CalibrationRecord, save_calibration
+from calibration.store import CalibrationRecord, latest_calibration, save_calibration
 from calibration.tare import WindowAverage, average_window
 from calibration.tool_load import (
+    GRAVITY_BASE_MPS2,
     CalibrationOrientation,
     QualityLimits,
     ToolLoad,
@@ -50,6 +51,8 @@ CALIBRATION_SUBDIR = "calibration"
 PATTERNS = ("cone", "axes")
 # Poses within this angle (deg) of the start orientation count as the start itself.
 _SAME_ORIENTATION_DEG = 1.0
+# Trajectory ends caused by the link, not by the motion: worth one more try.
+_LINK_ABORTS = (TrajectoryState.ABORTED_FRI, TrajectoryState.ABORTED_LINK_LOSS)
 # A nominal tool used only to dry-run the fit on a planned set of orientations.
 _NOMINAL_MASS_KG = 1.0
 
@@ -79,7 +82,11 @@ class CalibrationSettings:
     ``settle_s``: wait after each move before averaging;
     ``max_motion_deg`` / ``max_motion_m``: how much the measured pose may
     wander within an averaging window for it to count as static;
-    ``timeout_s``: per orientation, to collect a static window.
+    ``timeout_s``: per orientation, to collect a static window;
+    ``link_retries``: how often a move the link aborted is retried;
+    ``reach_tolerance_deg`` / ``reach_tolerance_m``: how close to the
+    target a move must end, else it is repeated from where the arm stopped,
+    up to ``reach_corrections`` times.
     """
 
     poses: int = 6
@@ -93,6 +100,10 @@ class CalibrationSettings:
     max_motion_deg: float = 0.2
     max_motion_m: float = 0.001
     timeout_s: float = 15.0
+    link_retries: int = 2
+    reach_tolerance_deg: float = 1.0
+    reach_tolerance_m: float = 0.003
+    reach_corrections: int = 3
     stiffness: tuple[float, ...] = DEFAULT_HOLD_STIFFNESS
     damping: tuple[float, ...] = DEFAULT_DAMPING
     limits: QualityLimits = field(default_factory=QualityLimits)
@@ -108,9 +119,13 @@ class CalibrationSettings:
             found.append(f"tilt must be in (0, 90] deg for the cone, (0, 180] for axes, got {self.tilt_deg:g}")
         if self.samples < 10:
             found.append(f"samples must be at least 10 per orientation, got {self.samples}")
+        if self.link_retries < 0 or self.reach_corrections < 0:
+            found.append(f"link_retries and reach_corrections must be >= 0, got {self.link_retries}, "
+                         f"{self.reach_corrections}")
         if not 0.0 <= self.lift_m <= 0.5:
             found.append(f"lift must be 0..0.5 m, got {self.lift_m:g}")
-        for name in ("speed_rad_s", "speed_m_s", "settle_s", "max_motion_deg", "max_motion_m", "timeout_s"):
+        for name in ("speed_rad_s", "speed_m_s", "settle_s", "max_motion_deg", "max_motion_m", "timeout_s",
+                     "reach_tolerance_deg", "reach_tolerance_m"):
             value = getattr(self, name)
             if not (value > 0.0 and math.isfinite(value)):
                 found.append(f"{name} must be a positive number, got {value!r}")
@@ -141,6 +156,22 @@ class CalibrationResult:
     record: CalibrationRecord
     poses: list[PoseMeasurement]
 
+    def summary(self) -> dict:
+        """The result as plain numbers for a display (units in the keys)."""
+        load = self.tool_load
+        return {
+            "mass_kg": load.mass_kg,
+            "com_sensor_mm": (1000.0 * load.com_sensor_m).tolist(),
+            "force_bias_n": load.force_bias_n.tolist(),
+            "torque_bias_nm": load.torque_bias_nm.tolist(),
+            "force_residual_rms_n": load.force_residual_rms_n,
+            "torque_residual_rms_nm": load.torque_residual_rms_nm,
+            "condition_number": load.condition_number,
+            "pose_count": load.pose_count,
+            "sensor_serial": self.record.sensor_serial,
+            "file": str(self.record.path),
+        }
+
 
 @dataclass(frozen=True)
 class Progress:
@@ -155,6 +186,16 @@ class Progress:
     pose_count: int
     label: str
     message: str
+
+    @property
+    def fraction(self) -> float:
+        """Rough share of the procedure done, 0..1 (for a progress bar)."""
+        if self.stage == "saved":
+            return 1.0
+        if self.pose_count <= 0:
+            return 0.0
+        done = self.pose_index + (0.5 if self.stage == "measure" else 0.0)
+        return min(1.0, done / (self.pose_count + 1))
 
 
 ProgressCallback = Callable[[Progress], None]
@@ -176,6 +217,22 @@ def emulator_wrist_frames(scene: str = "planing") -> WristFrames:
     T_base_sensor = physics.forward_kinematics(q, "ft_site")
     T_tcp_sensor = np.linalg.solve(T_base_tcp, T_base_sensor)
     return WristFrames(T_flange_sensor=T_tcp_sensor, T_sensor_tool=invert_transform(T_tcp_sensor))
+
+
+def wrist_frames(config, data_dir: str | Path) -> WristFrames:
+    """The sensor's fixed pose in the frame the robot reports, for ``config``
+    (appliance.config.Config): from the emulator's model, or for a robot
+    from the newest calibration file in ``<data_dir>/calibration`` (there is
+    no configuration setting for it yet)."""
+    if config.robot.hardware == "emulator":
+        return emulator_wrist_frames(config.emulator.scene)
+    try:
+        return latest_calibration(calibration_dir(data_dir)).frames
+    except CalibrationError as exc:
+        raise UserError(
+            "the sensor's pose on the robot's reported frame is not known: no earlier calibration file to take "
+            f"it from ({exc})"
+        ) from None
 
 
 def frame12_to_matrix(frame12: np.ndarray) -> np.ndarray:
@@ -216,7 +273,7 @@ def plan_orientations(R_base_sensor_start: np.ndarray, settings: CalibrationSett
     nominal = ToolLoad(
         mass_kg=_NOMINAL_MASS_KG, com_sensor_m=np.array([0.0, 0.0, 0.05]), force_bias_n=np.zeros(3),
         torque_bias_nm=np.zeros(3), force_residual_rms_n=0.0, torque_residual_rms_nm=0.0,
-        condition_number=1.0, pose_residuals=np.zeros((1, 6)), gravity_base_mps2=np.array([0.0, 0.0, -9.80665]),
+        condition_number=1.0, pose_residuals=np.zeros((1, 6)), gravity_base_mps2=np.array(GRAVITY_BASE_MPS2),
     )
     wrenches = np.stack([nominal.static_wrench(R) for R in rotations])
     try:
@@ -227,6 +284,194 @@ def plan_orientations(R_base_sensor_start: np.ndarray, settings: CalibrationSett
             f"pattern {settings.pattern}, tilt {settings.tilt_deg:g} deg): {exc}"
         ) from None
     return planned
+
+
+@dataclass(frozen=True)
+class StaticWindow:
+    """Consecutive cycle samples carrying F/T data while the arm was still.
+
+    ``samples``: the CYCLE_SAMPLE_DTYPE records (all with ft_valid);
+    ``R_base_sensor``: mean measured sensor orientation of the window;
+    ``motion_deg`` / ``motion_m``: largest deviation of a sample's measured
+    orientation / position from the window mean.
+    """
+
+    samples: np.ndarray
+    R_base_sensor: np.ndarray
+    motion_deg: float
+    motion_m: float
+
+    @property
+    def wrenches(self) -> np.ndarray:
+        """(n, 6) sensor-frame wrenches, N and N*m."""
+        return self.samples["ft_wrench"]
+
+    def rotations_base_sensor(self, R_msr_sensor: np.ndarray) -> np.ndarray:
+        """(n, 3, 3) per-sample measured sensor orientations."""
+        return self.samples["msr_cart_pos"].reshape(-1, 3, 4)[:, :, :3] @ R_msr_sensor
+
+
+def static_window(
+    client,
+    R_msr_sensor: np.ndarray,
+    count: int,
+    timeout_s: float,
+    max_motion_deg: float,
+    max_motion_m: float,
+    label: str = "",
+    on_moving: Callable[[str], None] | None = None,
+) -> StaticWindow:
+    """Read windows of ``count`` F/T-carrying cycle samples from ``client``'s
+    ring until one is still (measured pose within the motion limits).
+
+    Raises :class:`UserError` naming ``label`` when the sensor saturates or
+    no still window arrives within ``timeout_s``.
+    """
+    deadline = time.monotonic() + timeout_s
+    last_motion = (float("nan"), float("nan"))
+    while time.monotonic() < deadline:
+        samples = _collect(client, count, deadline, label)
+        if samples is None:
+            break
+        frames = samples["msr_cart_pos"].reshape(-1, 3, 4)
+        R_bs = frames[:, :, :3] @ R_msr_sensor
+        R_mean = _project_to_rotation(R_bs.mean(axis=0))
+        motion_deg = max(rotation_angle_deg(R_mean, R) for R in R_bs)
+        positions = frames[:, :, 3]
+        motion_m = float(np.linalg.norm(positions - positions.mean(axis=0), axis=1).max())
+        if motion_deg <= max_motion_deg and motion_m <= max_motion_m:
+            return StaticWindow(samples=samples, R_base_sensor=R_mean, motion_deg=motion_deg, motion_m=motion_m)
+        last_motion = (motion_deg, motion_m)
+        if on_moving is not None:
+            on_moving(f"arm not still yet ({motion_deg:.2f} deg, {1000 * motion_m:.2f} mm), averaging again")
+    status = client.status()
+    ft_state = "connected" if status.ft_connected else (status.ft_error or "not connected")
+    raise UserError(
+        f"calibration pose {label}: no static window of {count} F/T samples within {timeout_s:g} s "
+        f"(last window moved {last_motion[0]:.2f} deg / {1000 * last_motion[1]:.2f} mm, limits "
+        f"{max_motion_deg:g} deg / {1000 * max_motion_m:g} mm; F/T: {ft_state})"
+    )
+
+
+def _collect(client, count: int, deadline: float, label: str) -> np.ndarray | None:
+    """The next ``count`` cycle samples that carry an F/T sample (None at the deadline)."""
+    reader = client.samples()
+    chunks = []
+    have = 0
+    while have < count:
+        if time.monotonic() > deadline:
+            return None
+        batch = reader.read()
+        if len(batch) == 0:
+            time.sleep(0.01)
+            continue
+        valid = batch[batch["ft_valid"] == 1]
+        if np.any(valid["ft_saturated"]):
+            raise UserError(
+                f"calibration pose {label}: the F/T sensor saturated; the tool is too heavy for the sensor "
+                "or something is pressing on it"
+            )
+        chunks.append(valid)
+        have += len(valid)
+    return np.concatenate(chunks)[:count]
+
+
+class GuidedMotion:
+    """Checked point-to-point moves at the hold stiffness on a started appliance.
+
+    ``app.execute`` (or, without it, ``app.client.execute`` and polling)
+    checks and streams each trajectory. ``say(index, label, message)``
+    reports retries and corrections.
+    """
+
+    def __init__(self, app, settings: CalibrationSettings = CalibrationSettings(),
+                 say: Callable[[int, str, str], None] | None = None):
+        self.app = app
+        self.client = app.client
+        self.settings = settings
+        self.say = say or (lambda index, label, message: None)
+
+    def measured_pose(self) -> np.ndarray:
+        """The measured pose of the reported frame in base (4x4, metres)."""
+        return frame12_to_matrix(self.client.status().msr_cart_pos)
+
+    def move(self, T_goal: np.ndarray, what: str, index: int = 0, label: str = "") -> None:
+        """Move to ``T_goal`` (4x4 of the reported frame in base, metres).
+
+        A move the LINK ended (the KRC left CMD, measurements stopped) is
+        planned again from the measured pose after re-entering hold, up to
+        ``link_retries`` times; moves refused by a limit or aborted for any
+        other reason raise :class:`UserError` at once. ``what`` names the
+        target in messages."""
+        for attempt in range(self.settings.link_retries + 1):
+            try:
+                if not self.client.status().commanding:
+                    self._reenter_hold(index, label, "the KRC left CMD")
+                self._reach(T_goal, what, index, label)
+                return
+            except UserError as exc:
+                status = self.client.status()
+                link_failed = status.trajectory_state in _LINK_ABORTS or not status.commanding
+                if not link_failed or attempt == self.settings.link_retries:
+                    raise
+                self.say(index, label, f"{exc}; trying again")
+
+    def _reach(self, T_goal: np.ndarray, what: str, index: int, label: str) -> None:
+        """Move to ``T_goal``; when the arm ends short of it (the link holds
+        where the arm is when the trajectory's time is up), move again from
+        there, up to ``reach_corrections`` times."""
+        s = self.settings
+        for correction in range(s.reach_corrections + 1):
+            self._move_once(T_goal, what)
+            T_now = self.measured_pose()
+            error_deg = rotation_angle_deg(T_now[:3, :3], T_goal[:3, :3])
+            error_m = float(np.linalg.norm(T_now[:3, 3] - T_goal[:3, 3]))
+            if error_deg <= s.reach_tolerance_deg and error_m <= s.reach_tolerance_m:
+                return
+            if correction < s.reach_corrections:
+                self.say(index, label, f"{error_deg:.1f} deg / {1000 * error_m:.1f} mm short of {what}: moving again")
+        raise UserError(
+            f"calibration move to {what}: the arm stopped {error_deg:.1f} deg / {1000 * error_m:.1f} mm from the "
+            f"target after {s.reach_corrections} corrections (tolerance {s.reach_tolerance_deg:g} deg / "
+            f"{1000 * s.reach_tolerance_m:g} mm): a joint limit, an obstacle, or a cable holding it?"
+        )
+
+    def _move_once(self, T_goal: np.ndarray, what: str) -> None:
+        s = self.settings
+        T_now = self.measured_pose()
+        angle = math.radians(rotation_angle_deg(T_now[:3, :3], T_goal[:3, :3]))
+        distance = float(np.linalg.norm(T_goal[:3, 3] - T_now[:3, 3]))
+        # Minimum jerk peaks at 1.875 x the mean speed.
+        duration = max(0.5, 1.875 * angle / s.speed_rad_s, 1.875 * distance / s.speed_m_s)
+        points = point_to_point(T_now, T_goal, duration, stiffness=s.stiffness, damping=s.damping)
+        self._execute(points, duration, what)
+
+    def _reenter_hold(self, index: int, label: str, why: str) -> None:
+        self.say(index, label, f"{why}: re-entering hold")
+        self.app.set_mode("hold")
+        self.app.wait_connected(self.settings.timeout_s)
+
+    def _execute(self, points: np.ndarray, duration_s: float, what: str) -> None:
+        execute = getattr(self.app, "execute", None)
+        try:
+            if execute is not None:
+                execute(points, timeout_s=duration_s + 5.0)
+                return
+            state = self._execute_on_client(points, duration_s + 5.0, what)
+        except (UserError, ValueError, RuntimeError) as exc:  # TrajectoryRejected, LinkCommandError
+            raise UserError(f"calibration move to {what} failed: {exc}") from None
+        if state != TrajectoryState.DONE:
+            raise UserError(f"calibration move to {what} aborted: {state.name.lower()}")
+
+    def _execute_on_client(self, points: np.ndarray, timeout_s: float, what: str) -> TrajectoryState:
+        """For an appliance without ``execute``: stream and wait on the link client."""
+        trajectory_id = self.client.execute(points)
+        status = self.client.wait_until(
+            lambda st: st.trajectory_id == trajectory_id
+            and st.trajectory_state not in (TrajectoryState.RUNNING, TrajectoryState.IDLE),
+            timeout_s, f"the move to {what} to end",
+        )
+        return status.trajectory_state
 
 
 class _Procedure:
@@ -240,104 +485,28 @@ class _Procedure:
         self.progress = progress or (lambda event: None)
         self.R_msr_sensor = frames.T_flange_sensor[:3, :3]
         self.pose_count = 0
+        self.motion = GuidedMotion(app, settings, lambda index, label, message: self._say("move", index, label, message))
 
     def _say(self, stage: str, index: int, label: str, message: str) -> None:
         self.progress(Progress(stage, index, self.pose_count, label, message))
 
     def measured_pose(self) -> np.ndarray:
-        return frame12_to_matrix(self.client.status().msr_cart_pos)
-
-    # -- motion -------------------------------------------------------------
-    def move_to(self, T_goal: np.ndarray, what: str) -> None:
-        s = self.settings
-        T_now = self.measured_pose()
-        angle = math.radians(rotation_angle_deg(T_now[:3, :3], T_goal[:3, :3]))
-        distance = float(np.linalg.norm(T_goal[:3, 3] - T_now[:3, 3]))
-        # Minimum jerk peaks at 1.875 x the mean speed.
-        duration = max(0.5, 1.875 * angle / s.speed_rad_s, 1.875 * distance / s.speed_m_s)
-        points = point_to_point(T_now, T_goal, duration, stiffness=s.stiffness, damping=s.damping)
-        self._execute(points, duration, what)
-
-    def _execute(self, points: np.ndarray, duration_s: float, what: str) -> None:
-        timeout_s = duration_s + 5.0
-        execute = getattr(self.app, "execute", None)
-        try:
-            if execute is not None:
-                execute(points, timeout_s=timeout_s)
-                return
-            trajectory_id = self.client.execute(points)
-            status = self.client.wait_until(
-                lambda st: st.trajectory_id == trajectory_id and st.trajectory_state not in
-                (TrajectoryState.RUNNING, TrajectoryState.IDLE),
-                timeout_s, f"the move to {what} to end",
-            )
-        except UserError as exc:
-            raise UserError(f"calibration move to {what} failed: {exc}") from None
-        except (ValueError, RuntimeError) as exc:  # TrajectoryRejected, LinkCommandError
-            raise UserError(f"calibration move to {what} failed: {exc}") from None
-        if status.trajectory_state != TrajectoryState.DONE:
-            raise UserError(
-                f"calibration move to {what} aborted: {status.trajectory_state.name.lower()}"
-                f"{': ' + status.error if status.error else ''}"
-            )
+        return self.motion.measured_pose()
 
     # -- measurement --------------------------------------------------------
     def measure(self, index: int, label: str, R_target: np.ndarray) -> PoseMeasurement:
         s = self.settings
         self._say("measure", index, label, f"settling {s.settle_s:g} s, then averaging {s.samples} samples")
         time.sleep(s.settle_s)
-        deadline = time.monotonic() + s.timeout_s
-        last_motion = (float("nan"), float("nan"))
-        while time.monotonic() < deadline:
-            window = self._collect(s.samples, deadline, label)
-            if window is None:
-                break
-            frames, wrenches = window
-            R_bs = frames[:, :, :3] @ self.R_msr_sensor
-            R_mean = _project_to_rotation(R_bs.mean(axis=0))
-            motion_deg = max(rotation_angle_deg(R_mean, R) for R in R_bs)
-            positions = frames[:, :, 3]
-            motion_m = float(np.linalg.norm(positions - positions.mean(axis=0), axis=1).max())
-            if motion_deg <= s.max_motion_deg and motion_m <= s.max_motion_m:
-                return PoseMeasurement(
-                    label=label, R_base_sensor=R_mean, wrench=average_window(wrenches, s.samples),
-                    target_error_deg=rotation_angle_deg(R_target, R_mean), motion_deg=motion_deg, motion_m=motion_m,
-                )
-            last_motion = (motion_deg, motion_m)
-            self._say("measure", index, label,
-                      f"arm not still yet ({motion_deg:.2f} deg, {1000 * motion_m:.2f} mm), averaging again")
-        raise UserError(
-            f"calibration pose {label}: no static window of {s.samples} F/T samples within {s.timeout_s:g} s "
-            f"(last window moved {last_motion[0]:.2f} deg / {1000 * last_motion[1]:.2f} mm, limits "
-            f"{s.max_motion_deg:g} deg / {1000 * s.max_motion_m:g} mm; F/T: {self._ft_state()})"
+        window = static_window(
+            self.client, self.R_msr_sensor, s.samples, s.timeout_s, s.max_motion_deg, s.max_motion_m, label,
+            on_moving=lambda message: self._say("measure", index, label, message),
         )
-
-    def _ft_state(self) -> str:
-        st = self.client.status()
-        return "connected" if st.ft_connected else (st.ft_error or "not connected")
-
-    def _collect(self, count: int, deadline: float, label: str) -> tuple[np.ndarray, np.ndarray] | None:
-        """``count`` cycle samples that carry an F/T sample: (frames (n,3,4), wrenches (n,6))."""
-        reader = self.client.samples()
-        frames, wrenches = [], []
-        have = 0
-        while have < count:
-            if time.monotonic() > deadline:
-                return None
-            batch = reader.read()
-            if len(batch) == 0:
-                time.sleep(0.01)
-                continue
-            if np.any(batch["ft_saturated"][batch["ft_valid"] == 1]):
-                raise UserError(
-                    f"calibration pose {label}: the F/T sensor saturated; the tool is too heavy for the sensor "
-                    "or something is pressing on it"
-                )
-            valid = batch[batch["ft_valid"] == 1]
-            frames.append(valid["msr_cart_pos"].reshape(-1, 3, 4))
-            wrenches.append(valid["ft_wrench"])
-            have += len(valid)
-        return np.concatenate(frames)[:count], np.concatenate(wrenches)[:count]
+        return PoseMeasurement(
+            label=label, R_base_sensor=window.R_base_sensor, wrench=average_window(window.wrenches, s.samples),
+            target_error_deg=rotation_angle_deg(R_target, window.R_base_sensor),
+            motion_deg=window.motion_deg, motion_m=window.motion_m,
+        )
 
     # -- the whole run ------------------------------------------------------
     def run(self, data_dir: Path, sensor_serial: str, description: str) -> CalibrationResult:
@@ -365,21 +534,21 @@ class _Procedure:
         s = self.settings
         if s.lift_m > 0.0:
             self._say("move", 0, "start", f"lifting {100 * s.lift_m:.0f} cm clear of the table")
-            self.move_to(T_centre, f"the lifted start pose ({s.lift_m:g} m up)")
+            self.motion.move(T_centre, f"the lifted start pose ({s.lift_m:g} m up)", 0, "start")
         poses = [self.measure(0, "start", R_start_sensor)]
         for i, orientation in enumerate(planned, start=1):
             T_goal = T_centre.copy()
             T_goal[:3, :3] = self.frames.base_flange_for_sensor_rotation(orientation.rotation_base_sensor)
             self._say("move", i, orientation.label, f"tilting {orientation.tilt_deg:.0f} deg")
-            self.move_to(T_goal, f"pose {orientation.label}")
+            self.motion.move(T_goal, f"pose {orientation.label}", i, orientation.label)
             poses.append(self.measure(i, orientation.label, orientation.rotation_base_sensor))
         return poses
 
     def _return(self, T_centre: np.ndarray, T_start: np.ndarray) -> None:
         self._say("return", self.pose_count, "start", "back to the start pose")
         if self.settings.lift_m > 0.0:
-            self.move_to(T_centre, "the lifted start pose")
-        self.move_to(T_start, "the start pose")
+            self.motion.move(T_centre, "the lifted start pose", self.pose_count, "start")
+        self.motion.move(T_start, "the start pose", self.pose_count, "start")
 
     def _fit_and_save(self, poses: list[PoseMeasurement], data_dir: Path, sensor_serial: str,
                       description: str) -> CalibrationResult:
@@ -398,6 +567,9 @@ class _Procedure:
             record = save_calibration(calibration_dir(data_dir), load, self.frames, sensor_serial, limits, description)
         except CalibrationError as exc:
             raise CalibrationRefused(f"calibration not saved: {exc}", load, poses) from None
+        reload = getattr(self.app, "load_calibration", None)
+        if reload is not None:  # the running appliance compensates with the new file from now on
+            reload()
         self._say("saved", self.pose_count, "", str(record.path))
         return CalibrationResult(tool_load=load, record=record, poses=poses)
 

@@ -8,6 +8,7 @@ robot holding. Everything binds loopback unless configured otherwise.
 """
 from __future__ import annotations
 
+import dataclasses
 import socket
 import sys
 import time
@@ -96,11 +97,16 @@ class Appliance:
                         control_port=self.config.emulator.control_port,
                     )
                 ).start(timeout_s)
+            limits = self.config.limits
+            if self.uses_emulator and self.lockstep:
+                # In lockstep the emulated robot stands still while no datagram
+                # flows, so a busy host's pause is not a lost link.
+                limits = dataclasses.replace(limits, link_loss_timeout_s=max(limits.link_loss_timeout_s, 1.0))
             self.link = LinkProcess(
                 LinkConfig(
                     listen_host=robot.listen_host,
                     listen_port=listen_port,
-                    limits=self.config.limits,
+                    limits=limits,
                     ft=self._ft_connection(),
                 ),
                 rt_priority=self.rt_priority,
@@ -262,6 +268,13 @@ class Appliance:
             self.ft_bias = np.concatenate([load.force_bias_n, load.torque_bias_nm])
         self.recorder.compensator = self._compensator()
         return self.ft_bias.copy()
+
+    def calibrate(self, progress: Progress | None = None) -> dict:
+        """The guided tool-load calibration (appliance/calibrate.py) with default settings."""
+        from appliance.calibrate import run_calibration, wrist_frames
+
+        report = (lambda event: progress(event.fraction, event.message)) if progress else None
+        return run_calibration(self, wrist_frames(self.config, self.data_dir), self.data_dir, progress=report).summary()
 
     # --- recording ------------------------------------------------------------
     def start_recording(

@@ -34,6 +34,8 @@ from appliance.errors import UserError
 from appliance.trials.stroke_runner import (MAX_COMMANDED_FORCE_N, StrokeOutcome, StrokeRunner, StrokeRunnerError,
                                             validated_rollout)
 from drivers.fri.link import TrajectoryState
+from drivers.fri.process import LinkCommandError
+from drivers.fri.safety import TrajectoryRejected
 from drivers.fri.trajectory import DEFAULT_DAMPING, DEFAULT_STIFFNESS, from_samples, point_to_point
 from drivers.types import LinkMode
 from sim.planing import preset
@@ -231,11 +233,16 @@ class EmulatorStrokeRunner(StrokeRunner):
         """Stream ``points`` and wait until the trajectory ends; returns the final LinkStatus."""
         app = self.app
         client = app.client
-        app.wait_connected(10.0)  # the KRC may have left CMD for a moment (link quality)
-        try:
-            trajectory_id = client.execute(points)
-        except Exception as exc:  # TrajectoryRejected, LinkCommandError: a clear message either way
-            raise EmulatorRunnerError(f"the link refused the trajectory: {exc}") from None
+        for attempt in range(MOVE_ATTEMPTS):
+            app.wait_connected(10.0)  # the KRC may have left CMD for a moment (link quality)
+            try:
+                trajectory_id = client.execute(points)
+                break
+            except TrajectoryRejected as exc:
+                raise EmulatorRunnerError(f"the link refused the trajectory: {exc}") from None
+            except LinkCommandError as exc:  # not commandable at this instant: wait and try again
+                if attempt == MOVE_ATTEMPTS - 1:
+                    raise EmulatorRunnerError(f"the link refused the trajectory: {exc}") from None
         deadline = time.monotonic() + timeout_s
         while True:
             status = client.status()

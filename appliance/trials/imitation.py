@@ -158,14 +158,28 @@ def reproduction_rmse(rollout: dict, demo: dict) -> dict[str, float]:
             "normal_force_n": float(np.sqrt(np.mean(force ** 2)))}
 
 
-def demo_arrays_from_episode(episode, normal_force_sign: float = 1.0) -> dict[str, np.ndarray]:
+def demo_arrays_from_episode(episode, normal_force_sign: float = 1.0, contact_fraction: float = 0.05,
+                             margin_s: float = 0.1) -> dict[str, np.ndarray]:
     """A recorded demonstration (recorder.reader.Episode) as demonstration arrays.
 
     Pose: the measured TCP pose. Normal force: the compensated F/T force along base z,
     ``normal_force_sign * fz`` clipped at 0. The sensor reports the load the tool exerts
     on it (calibration/tool_load.py), so the board pushing the plane up reads as +z in a
     z-up base: sign +1; pass -1 for a setup whose base z points down.
+
+    Only the stroke is imitated: the recording is cut to where the normal force
+    exceeds ``contact_fraction`` of its peak, plus ``margin_s`` either side (carrying
+    the plane to the board and lifting it off are the operator's, not the skill).
     """
     force = np.clip(normal_force_sign * np.asarray(episode.wrench_ft_base)[:, 2], 0.0, None)
-    return {"t_s": np.asarray(episode.t_s, dtype=float), "position_m": np.asarray(episode.position_m, dtype=float),
-            "quaternion_wxyz": xyzw_to_wxyz(episode.quaternion_xyzw), "normal_force_n": force}
+    t = np.asarray(episode.t_s, dtype=float)
+    keep = slice(None)
+    if force.size and force.max() > 0.0:
+        touching = np.flatnonzero(force > contact_fraction * force.max())
+        first = int(np.searchsorted(t, t[touching[0]] - margin_s))
+        last = int(np.searchsorted(t, t[touching[-1]] + margin_s, side="right"))
+        keep = slice(first, last)
+    if len(t[keep]) < 3:
+        raise DemonstrationError("the demonstration has no stroke: the normal force never rose above zero")
+    return {"t_s": t[keep] - t[keep][0], "position_m": np.asarray(episode.position_m, dtype=float)[keep],
+            "quaternion_wxyz": xyzw_to_wxyz(episode.quaternion_xyzw)[keep], "normal_force_n": force[keep]}
