@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from appliance.errors import UserError
 from calibration.errors import CalibrationError
@@ -221,18 +222,19 @@ def emulator_wrist_frames(scene: str = "planing") -> WristFrames:
 
 def wrist_frames(config, data_dir: str | Path) -> WristFrames:
     """The sensor's fixed pose in the frame the robot reports, for ``config``
-    (appliance.config.Config): from the emulator's model, or for a robot
-    from the newest calibration file in ``<data_dir>/calibration`` (there is
-    no configuration setting for it yet)."""
+    (appliance.config.Config): from the emulator's model; for a robot from the
+    newest calibration file in ``<data_dir>/calibration``, else from the
+    ``[sensor] pose_in_robot_frame`` setting."""
     if config.robot.hardware == "emulator":
         return emulator_wrist_frames(config.emulator.scene)
     try:
         return latest_calibration(calibration_dir(data_dir)).frames
-    except CalibrationError as exc:
-        raise UserError(
-            "the sensor's pose on the robot's reported frame is not known: no earlier calibration file to take "
-            f"it from ({exc})"
-        ) from None
+    except CalibrationError:
+        pose = np.asarray(config.sensor.pose_in_robot_frame, dtype=float)
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_rotvec(pose[3:]).as_matrix()
+        T[:3, 3] = pose[:3]
+        return WristFrames(T_flange_sensor=T, T_sensor_tool=invert_transform(T))
 
 
 def frame12_to_matrix(frame12: np.ndarray) -> np.ndarray:

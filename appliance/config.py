@@ -47,6 +47,10 @@ class SensorConfig:
     host: str = "127.0.0.1"
     port: int = 0  # 0 with the emulator: the emulator's socketcand port
     base_id: int = 0x20
+    # The sensor frame in the frame the robot reports (msr_cart_pos): x, y, z
+    # metres and a rotation vector (rad). A real robot's default until the
+    # first calibration file records it; the emulator takes it from its model.
+    pose_in_robot_frame: list = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 
 
 @dataclass
@@ -73,6 +77,9 @@ class Config:
         _port("panel.port", self.panel.port, allow_zero=True)
         if not 1.0 <= self.robot.cycle_ms <= 100.0:
             raise ConfigError(f"robot.cycle_ms must be 1..100 ms (FRI's range), got {self.robot.cycle_ms}")
+        pose = self.sensor.pose_in_robot_frame
+        if len(pose) != 6 or not all(isinstance(v, (int, float)) for v in pose):
+            raise ConfigError("sensor.pose_in_robot_frame must be 6 numbers: x, y, z (m), rotation vector (rad)")
         if not 0 <= self.sensor.base_id <= 0x7F:
             raise ConfigError(f"sensor.base_id must be 0..0x7F, got {self.sensor.base_id:#x}")
         return self

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from appliance.api import EpisodeInfo, LinkStatus, LiveState, Progress
+from appliance.calibrate import wrist_frames
 from appliance.config import Config
 from appliance.errors import UserError
 from appliance.store import SessionStore
@@ -113,6 +114,7 @@ class Appliance:
             ).start(timeout_s)
             self.client = self.link.client()
             self.data_dir.mkdir(parents=True, exist_ok=True)
+            self._wrist = wrist_frames(self.config, self.data_dir)
             self.store = SessionStore(self.data_dir)
             self.recovered = recover_all(self.data_dir, self.store)
             self.recorder = Recorder(self.data_dir, self.store, compensator=self._compensator())
@@ -189,7 +191,9 @@ class Appliance:
 
     def _compensator(self) -> ToolLoadCompensator:
         if self.calibration is None:
-            return ToolLoadCompensator(bias=self.ft_bias.copy())
+            # No tool load yet: remove the tare only, but turn the wrench into
+            # base axes with the sensor's true mounting.
+            return ToolLoadCompensator(R_flange_sensor=self._wrist.T_flange_sensor[:3, :3], bias=self.ft_bias.copy())
         load = self.calibration.tool_load
         return ToolLoadCompensator(
             mass_kg=load.mass_kg,
@@ -271,10 +275,10 @@ class Appliance:
 
     def calibrate(self, progress: Progress | None = None) -> dict:
         """The guided tool-load calibration (appliance/calibrate.py) with default settings."""
-        from appliance.calibrate import run_calibration, wrist_frames
+        from appliance.calibrate import run_calibration
 
         report = (lambda event: progress(event.fraction, event.message)) if progress else None
-        return run_calibration(self, wrist_frames(self.config, self.data_dir), self.data_dir, progress=report).summary()
+        return run_calibration(self, self._wrist, self.data_dir, progress=report).summary()
 
     # --- recording ------------------------------------------------------------
     def start_recording(

@@ -48,7 +48,8 @@ class JsonDecoderFactory(McapDecoderFactory):
 class Episode:
     """Aligned arrays of one episode, all with the same first dimension N."""
 
-    t_s: np.ndarray  # (N,) seconds since the first cycle
+    t_s: np.ndarray  # (N,) seconds since the first cycle, host clock
+    krc_t_s: np.ndarray  # (N,) seconds since the first cycle on the robot controller's clock
     cycle: np.ndarray  # (N,) link cycle counter (native) or the cycle held at t_s (resampled)
     mode: np.ndarray  # (N,) LinkMode
     position_m: np.ndarray  # (N, 3) measured TCP position in base
@@ -101,6 +102,21 @@ class Episode:
             else:
                 out[name] = _interp_columns(self.t_s, values, t)
         return replace(self, rate_hz=rate_hz, **out)
+
+
+def _controller_clock(krc_seq: np.ndarray, krc_time_s: np.ndarray) -> np.ndarray:
+    """The controller's time since the first cycle: its u16 sequence numbers
+    unwrapped (lost measurements included) times its cycle. The KRC's own
+    float32 timestamp only gives the cycle; it is too coarse to count on after
+    hours. In lockstep this clock, not the host's, is the robot's time."""
+    if len(krc_seq) < 2:
+        return np.zeros(len(krc_seq))
+    steps = np.diff(krc_seq) % 0x10000
+    ticks = np.concatenate(([0], np.cumsum(steps)))
+    single = steps == 1
+    dt = np.diff(krc_time_s)[single] if single.any() else np.diff(krc_time_s)
+    cycle_s = round(float(np.median(dt)), 4) or 0.001
+    return ticks * cycle_s
 
 
 def _interp_columns(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -198,6 +214,8 @@ def load_episode(path: str | Path, rate_hz: float | None = None) -> Episode:
         return out
 
     t_s = t_host - t_host[0]
+    krc_t_s = _controller_clock(np.asarray(link["krc_seq"], dtype=np.int64)[order],
+                                np.asarray(link["krc_time_s"], dtype=np.float64)[order])
     ft_idx, ft_raw = rows(ch.FT_RAW.topic)
     ft_valid = np.zeros(n, dtype=bool)
     ft_valid[ft_idx] = True
@@ -214,6 +232,7 @@ def load_episode(path: str | Path, rate_hz: float | None = None) -> Episode:
 
     ep = Episode(
         t_s=t_s,
+        krc_t_s=krc_t_s,
         cycle=cycle,
         mode=mode,
         position_m=per_cycle(ch.TCP_POSE_MEASURED.topic, "position"),

@@ -172,7 +172,7 @@ def demo_arrays_from_episode(episode, normal_force_sign: float = 1.0, contact_fr
     the plane to the board and lifting it off are the operator's, not the skill).
     """
     force = np.clip(normal_force_sign * np.asarray(episode.wrench_ft_base)[:, 2], 0.0, None)
-    t = np.asarray(episode.t_s, dtype=float)
+    t = np.asarray(episode.krc_t_s, dtype=float)  # the robot's clock (in lockstep the host's runs otherwise)
     keep = slice(None)
     if force.size and force.max() > 0.0:
         touching = np.flatnonzero(force > contact_fraction * force.max())

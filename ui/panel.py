@@ -1,0 +1,200 @@
+"""The browser control panel: a Viser server in front of the appliance API.
+
+``Panel(api, host, port, require_token, data_dir).start()`` serves it and
+prints its URL; ``stop()`` ends it. Every client first passes the token gate
+(``ui.access``), then gets its own controls (``client.gui``/``client.scene``):
+the status bar and live view, take/release control, and the tabs.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from pathlib import Path
+
+import mujoco
+import viser
+
+from appliance.errors import UserError
+from ui.access import TokenGate, load_or_create_token, token_required
+from ui.client_context import ClientContext, MotionTracker
+from ui.control import ControlArbiter
+from ui.live import LiveUpdater, LiveView
+from ui.tab_datasets import build_datasets_tab
+from ui.tab_demos import build_demos_tab
+from ui.tab_improve import build_improve_tab
+from ui.tab_robot import build_robot_tab
+
+log = logging.getLogger(__name__)
+
+DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "sim" / "models" / "scene_planing.xml"
+LOGIN_FAILURE_DELAY_S = 1.0  # slows guessing; runs on the callback pool, not the event loop
+
+
+class PanelError(UserError):
+    """The panel cannot start (bad model file, token file, ...)."""
+
+
+class Panel:
+    """The Viser panel for one appliance API."""
+
+    def __init__(
+        self,
+        api,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        require_token: bool = False,
+        data_dir: str | Path = ".",
+        model_path: str | Path = DEFAULT_MODEL,
+        scene_hz: float = 30.0,
+        print_fn=print,
+    ):
+        self.api = api
+        self.host = host
+        self.requested_port = port
+        self.data_dir = Path(data_dir)
+        self._print = print_fn
+        try:
+            self.model = mujoco.MjModel.from_xml_path(str(model_path))
+        except (ValueError, FileNotFoundError) as exc:
+            raise PanelError(f"cannot load the panel's model {model_path}: {exc}") from None
+        token = None
+        if token_required(host, require_token):
+            token, created = load_or_create_token(self.data_dir)
+            if created:
+                self._print(f"panel access token (shown once, stored in {self.data_dir / 'panel_token'}): {token}")
+        self.gate = TokenGate(token)
+        self.motions = MotionTracker()
+        self.arbiter = ControlArbiter(api, motion_running=lambda: self.motions.running)
+        self.updater = LiveUpdater(api, scene_hz=scene_hz)
+        self._sessions: dict[int, ClientSession] = {}
+        self._lock = threading.Lock()
+        self.server: viser.ViserServer | None = None
+        self._held = 0
+
+    @property
+    def port(self) -> int:
+        if self.server is None:
+            raise PanelError("the panel is not started")
+        return self.server.get_port()
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}/"
+
+    @property
+    def held_on_disconnect(self) -> int:
+        """How many times a controlling client left mid-motion and the robot was put into hold."""
+        return self._held
+
+    def start(self) -> "Panel":
+        self.server = viser.ViserServer(host=self.host, port=self.requested_port, label="Skill appliance", verbose=False)
+        self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
+        self.server.initial_camera.position = (1.4, -1.2, 1.0)
+        self.server.initial_camera.look_at = (0.4, 0.0, 0.3)
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+        self.arbiter.on_change(self._control_changed)
+        self.updater.start()
+        self._print(f"panel: {self.url}" + (" (access token required)" if self.gate.required else ""))
+        return self
+
+    def stop(self) -> None:
+        self.updater.stop()
+        if self.server is not None:
+            self.server.stop()
+
+    def session(self, client_id: int) -> "ClientSession | None":
+        return self._sessions.get(client_id)
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        session = ClientSession(self, client)
+        with self._lock:
+            self._sessions[client.client_id] = session
+        session.begin()
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            self._sessions.pop(client.client_id, None)
+        self.updater.remove(client.client_id)
+        try:
+            if self.arbiter.client_left(client.client_id):
+                self._held += 1
+                log.warning("controlling client %s left during a motion: robot put into hold", client.client_id)
+        except Exception:  # noqa: BLE001 - logged; the link's own watchdog still holds
+            log.exception("could not put the robot into hold after client %s left", client.client_id)
+
+    def _control_changed(self, _owner) -> None:
+        with self._lock:
+            sessions = list(self._sessions.values())
+        for session in sessions:
+            session.control_changed()
+
+
+class ClientSession:
+    """One browser: the login form, then (once admitted) its panel."""
+
+    def __init__(self, panel: Panel, client: viser.ClientHandle):
+        self.panel = panel
+        self.client = client
+        self.ctx: ClientContext | None = None
+        self.view: LiveView | None = None
+        self._take = None
+        self._release = None
+
+    @property
+    def admitted(self) -> bool:
+        return self.ctx is not None
+
+    def begin(self) -> None:
+        if self.panel.gate.required:
+            self._show_login()
+        else:
+            self._build()
+
+    def _show_login(self) -> None:
+        gui = self.client.gui
+        with gui.add_folder("Sign in") as form:
+            gui.add_markdown("This panel needs its **access token** (printed when the appliance first started).")
+            token = gui.add_text("Access token", "")
+            enter = gui.add_button("Sign in")
+            error = gui.add_markdown("")
+
+        def attempt(_event) -> None:
+            if self.panel.gate.admits(token.value):
+                form.remove()
+                self._build()
+            else:
+                time.sleep(LOGIN_FAILURE_DELAY_S)
+                error.content = "**Wrong token.**"
+
+        enter.on_click(attempt)
+
+    def _build(self) -> None:
+        panel, client = self.panel, self.client
+        ctx = ClientContext(client, panel.api, panel.arbiter, panel.motions, panel.data_dir)
+        gui = client.gui
+        view = LiveView(ctx, panel.model, panel.updater.window.seconds)
+        ctx.after_action = lambda: panel.updater.refresh_status(view)
+        with gui.add_folder("Control", order=0.5):
+            self._take = gui.add_button("Take control")
+            self._release = gui.add_button("Release control", visible=False)
+        self._take.on_click(ctx.guard(lambda: panel.arbiter.take(client.client_id)))
+        self._release.on_click(ctx.guard(lambda: panel.arbiter.release(client.client_id)))
+        tabs = gui.add_tab_group(order=2)
+        build_robot_tab(ctx, tabs.add_tab("Robot"))
+        build_demos_tab(ctx, tabs.add_tab("Demonstrations"), view)
+        build_improve_tab(ctx, tabs.add_tab("Improve"))
+        build_datasets_tab(ctx, tabs.add_tab("Datasets"))
+        self.ctx, self.view = ctx, view
+        self.control_changed()
+        panel.updater.add(client.client_id, view)
+        panel.updater.refresh_status(view)
+
+    def control_changed(self) -> None:
+        if self.ctx is None:
+            return
+        mine = self.ctx.has_control
+        self._take.visible = not mine
+        self._release.visible = mine
+        self.ctx.control_changed()

@@ -1,0 +1,77 @@
+"""Datasets tab: choose episodes, export (LeRobot / HDF5 / CSV) with progress, download."""
+from __future__ import annotations
+
+import io
+import time
+import zipfile
+from pathlib import Path
+
+from appliance.errors import UserError
+from ui.client_context import ClientContext
+
+FORMATS = ("lerobot", "hdf5", "csv")
+
+
+def archive_bytes(path: Path) -> tuple[str, bytes]:
+    """The export as a downloadable file: the file itself, or a directory zipped in memory."""
+    if path.is_file():
+        return path.name, path.read_bytes()
+    if not path.is_dir():
+        raise UserError(f"the export {path} does not exist")
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as z:
+        for item in sorted(path.rglob("*")):
+            if item.is_file():
+                z.write(item, item.relative_to(path.parent))
+    return f"{path.name}.zip", buffer.getvalue()
+
+
+def build_datasets_tab(ctx: ClientContext, tab) -> None:
+    gui, api = ctx.client.gui, ctx.api
+    state: dict = {"path": None, "checks": {}}
+    with tab:
+        choices = gui.add_folder("Episodes to export")
+        refresh = gui.add_button("Refresh episodes")
+        fmt = gui.add_dropdown("Format", FORMATS, initial_value="lerobot")
+        export = gui.add_button("Export")
+        progress = gui.add_progress_bar(0.0, visible=False)
+        result = gui.add_markdown("")
+        download = gui.add_button("Download export", disabled=True)
+
+    def refresh_choices() -> None:
+        for check in state["checks"].values():
+            check.remove()
+        state["checks"] = {}
+        with choices:
+            for e in api.episodes():
+                state["checks"][e.episode_id] = gui.add_checkbox(f"{e.episode_id}: {e.name} ({e.kind})", True)
+
+    def run_export() -> None:
+        ids = [eid for eid, check in state["checks"].items() if check.value]
+        if not ids:
+            raise UserError("choose at least one episode")
+        out_dir = Path(ctx.data_dir) / "exports" / f"{fmt.value}-{time.strftime('%Y%m%d-%H%M%S')}"
+        progress.visible, progress.value = True, 0.0
+        download.disabled = True
+
+        def report(fraction: float, message: str) -> None:
+            progress.value = 100.0 * max(0.0, min(1.0, fraction))
+            result.content = f"exporting: {message}"
+
+        path = Path(api.export(fmt.value, str(out_dir), ids, report))
+        progress.value = 100.0
+        state["path"] = path
+        result.content = f"exported {len(ids)} episode(s) to `{path}`"
+        download.disabled = False
+
+    def send() -> None:
+        if state["path"] is None:
+            raise UserError("export first")
+        name, content = archive_bytes(state["path"])
+        ctx.client.send_file_download(name, content)
+
+    refresh.on_click(ctx.guard(refresh_choices))
+    ctx.needs_control(export).on_click(ctx.controlled(run_export, "Export failed"))
+    download.on_click(ctx.guard(send))
+    ctx.episode_listeners.append(ctx.guard(refresh_choices))
+    ctx.guard(refresh_choices)()

@@ -1,0 +1,188 @@
+"""Improve tab: the supervised planing improvement session, step by step.
+
+Start (or resume) a session from a demonstration, run each stroke after
+confirming its preview, enter the chips weight in the dialog that follows,
+correct an entry, watch the round's progress, and show the results table
+(Table 3.1 columns) with box plots of the weights per phase.
+"""
+from __future__ import annotations
+
+import math
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from appliance.api import StrokeRequest  # noqa: E402
+from appliance.errors import UserError  # noqa: E402
+from ui.client_context import ClientContext  # noqa: E402
+from ui.improve_protocol import ChipEntry, supports_improvement  # noqa: E402
+
+MAX_GRAMS = 500.0
+
+
+def parse_grams(value) -> float:
+    """A chips weight from the dialog, in grams; UserError when it is not 0..MAX_GRAMS."""
+    try:
+        grams = float(value)
+    except (TypeError, ValueError):
+        raise UserError(f"chips weight must be a number of grams, got {value!r}") from None
+    if not math.isfinite(grams) or not 0.0 <= grams <= MAX_GRAMS:
+        raise UserError(f"chips weight must be between 0 and {MAX_GRAMS:.0f} g, got {value}")
+    return grams
+
+
+def weights_markdown(entries: list[ChipEntry]) -> str:
+    if not entries:
+        return "_no chips weights yet_"
+    rows = "\n".join(
+        f"| {e.stroke_index + 1} | {e.phase} | {e.grams:.2f} | {e.correction_reason or ''} |" for e in entries
+    )
+    return f"| stroke | phase | chips (g) | correction |\n|---|---|---|---|\n{rows}"
+
+
+def report_markdown(rows: list[dict]) -> str:
+    if not rows:
+        return "_no results yet_"
+    keys = list(rows[0])
+    head = "| " + " | ".join(keys) + " |\n|" + "---|" * len(keys)
+    body = "\n".join("| " + " | ".join(str(r.get(k, "")) for k in keys) + " |" for r in rows)
+    return f"{head}\n{body}"
+
+
+def box_plot_image(entries: list[ChipEntry]) -> np.ndarray:
+    """An RGB image (H, W, 3 uint8) of chips weight box plots per phase."""
+    phases: dict[str, list[float]] = {}
+    for e in entries:
+        phases.setdefault(e.phase, []).append(e.grams)
+    fig, ax = plt.subplots(figsize=(4.0, 2.6), dpi=100)
+    if phases:
+        ax.boxplot(list(phases.values()), tick_labels=list(phases))
+    ax.set_ylabel("chips (g)")
+    ax.set_title("Chips weight per phase")
+    fig.tight_layout()
+    fig.canvas.draw()
+    image = np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy()
+    plt.close(fig)
+    return image
+
+
+def build_improve_tab(ctx: ClientContext, tab) -> None:
+    gui, api = ctx.client.gui, ctx.api
+    if not supports_improvement(api):
+        with tab:
+            gui.add_markdown("Improvement sessions are not available in this appliance yet.")
+        return
+    state: dict = {"session": None}
+    with tab:
+        with gui.add_folder("Session"):
+            demo = gui.add_dropdown("Demonstration", ["(none)"])
+            board = gui.add_text("Board", "A")
+            start = ctx.needs_control(gui.add_button("Start session"))
+            sessions = gui.add_dropdown("Earlier session", ["(none)"])
+            resume = ctx.needs_control(gui.add_button("Resume session"))
+            refresh = gui.add_button("Refresh")
+        with gui.add_folder("Round"):
+            status = gui.add_markdown("_no session_")
+            progress = gui.add_progress_bar(0.0)
+            run = ctx.needs_control(gui.add_button("Run next stroke", color="green"))
+            weights = gui.add_markdown("")
+        with gui.add_folder("Correct an entry", expand_by_default=False):
+            fix_stroke = gui.add_number("Stroke", 1, min=1, step=1)
+            fix_grams = gui.add_number("Chips (g) ", 0.0, min=0.0, max=MAX_GRAMS, step=0.01)
+            fix_reason = gui.add_text("Reason", "")
+            fix = ctx.needs_control(gui.add_button("Save correction"))
+        with gui.add_folder("Results", expand_by_default=False):
+            show = gui.add_button("Show results")
+            table = gui.add_markdown("")
+            image = gui.add_image(box_plot_image([]), format="png")
+
+    def session():
+        if state["session"] is None:
+            raise UserError("start or resume a session first")
+        return state["session"]
+
+    def refresh_lists() -> None:
+        demos = [f"{e.episode_id}: {e.name}" for e in api.episodes("demonstration")]
+        demo.options = demos or ["(none)"]
+        earlier = [
+            f"{s.session_id}: board {s.board}, {s.strokes_done}/{s.strokes_total}{' done' if s.finished else ''}"
+            for s in api.improvement_sessions()
+        ]
+        sessions.options = earlier or ["(none)"]
+
+    def show_progress() -> None:
+        s = session()
+        p = s.progress()
+        progress.value = 100.0 * p.strokes_done / max(1, p.strokes_total)
+        waiting = s.request()
+        next_text = "finished" if p.finished else f"next: {p.phase}"
+        status.content = f"Session {s.session_id}: {p.strokes_done} of {p.strokes_total} strokes weighed · {next_text}"
+        if waiting is not None:
+            status.content += f" · stroke {waiting.stroke_index + 1} waits for its chips weight"
+        weights.content = weights_markdown(s.weights())
+        run.disabled = p.finished or not ctx.has_control
+        refresh_lists()
+
+    def use(new_session) -> None:
+        state["session"] = new_session
+        show_progress()
+        if new_session.request() is not None:
+            ask_weight(new_session.request())
+
+    def start_session() -> None:
+        if ":" not in demo.value:
+            raise UserError("record a demonstration first")
+        use(api.start_improvement(int(demo.value.split(":")[0]), board.value.strip()))
+        refresh_lists()
+
+    def resume_session() -> None:
+        if ":" not in sessions.value:
+            raise UserError("there is no earlier session")
+        use(api.resume_improvement(int(sessions.value.split(":")[0])))
+
+    def ask_weight(request: StrokeRequest) -> None:
+        modal = gui.add_modal(f"Chips weight of stroke {request.stroke_index + 1}")
+        with modal:
+            gui.add_markdown(
+                f"Phase **{request.phase}** ({request.phase_index + 1} of {request.phase_total}). "
+                "Weigh the chips of this stroke and enter the weight in grams."
+            )
+            grams = gui.add_number("Chips (g)", 0.0, step=0.01)  # no clamping: an out-of-range entry is refused with a message
+            error = gui.add_markdown("")
+            save = gui.add_button("Save weight", color="green")
+
+        def store() -> None:
+            try:
+                session().enter_weight(parse_grams(grams.value))
+            except UserError as exc:
+                error.content = f"**Not saved:** {exc}"
+                return
+            modal.close()
+            show_progress()
+
+        save.on_click(ctx.controlled(store))
+
+    def run_stroke() -> None:
+        ask_weight(session().run_next_stroke())
+        show_progress()
+
+    def correct() -> None:
+        session().correct_weight(int(fix_stroke.value) - 1, parse_grams(fix_grams.value), fix_reason.value.strip())
+        show_progress()
+
+    def show_results() -> None:
+        s = session()
+        table.content = report_markdown(s.report().rows)
+        image.image = box_plot_image(s.weights())
+
+    start.on_click(ctx.controlled(start_session))
+    resume.on_click(ctx.controlled(resume_session))
+    refresh.on_click(ctx.guard(refresh_lists))
+    run.on_click(ctx.confirm_motion("next stroke", lambda: session().preview_next(), run_stroke))
+    fix.on_click(ctx.controlled(correct))
+    show.on_click(ctx.guard(show_results))
+    ctx.episode_listeners.append(ctx.guard(refresh_lists))
+    ctx.guard(refresh_lists)()
