@@ -47,6 +47,7 @@ class SensorConfig:
     host: str = "127.0.0.1"
     port: int = 0  # 0 with the emulator: the emulator's socketcand port
     base_id: int = 0x20
+    calibration: str = "SI-580-20"  # the Mini45's calibration: SI-145-5 or SI-580-20 (its rated range)
     # The sensor frame in the frame the robot reports (msr_cart_pos): x, y, z
     # metres and a rotation vector (rad). A real robot's default until the
     # first calibration file records it; the emulator takes it from its model.
@@ -71,7 +72,8 @@ class Config:
     def validate(self) -> "Config":
         _one_of("robot.hardware", self.robot.hardware, ("emulator", "krc"))
         _one_of("sensor.protocol", self.sensor.protocol, ("netcanoem", "netft-can", "rdt", "none"))
-        _port("robot.listen_port", self.robot.listen_port)
+        _one_of("sensor.calibration", self.sensor.calibration, ("SI-145-5", "SI-580-20"))
+        _port("robot.listen_port", self.robot.listen_port, allow_zero=True)
         _port("emulator.control_port", self.emulator.control_port, allow_zero=True)
         _port("sensor.port", self.sensor.port, allow_zero=True)
         _port("panel.port", self.panel.port, allow_zero=True)

@@ -96,6 +96,7 @@ class Appliance:
                         scene=self.config.emulator.scene,
                         lockstep=self.lockstep,
                         control_port=self.config.emulator.control_port,
+                        ft_calibration=self.config.sensor.calibration,
                     )
                 ).start(timeout_s)
             limits = self.config.limits
@@ -137,10 +138,11 @@ class Appliance:
             if self.emulator.ft_address is None:
                 return None
             host, port = self.emulator.ft_address
-            return FtConnection(protocol="netcanoem", interface="socketcand", channel="can0", host=host, port=port)
+            return FtConnection(protocol="netcanoem", interface="socketcand", channel="can0", host=host, port=port,
+                                calibration=sensor.calibration)
         return FtConnection(
             protocol=sensor.protocol, interface=sensor.interface, channel=sensor.channel,
-            host=sensor.host, port=sensor.port or None, base_id=sensor.base_id,
+            host=sensor.host, port=sensor.port or None, base_id=sensor.base_id, calibration=sensor.calibration,
         )
 
     def wait_connected(self, timeout_s: float = 10.0) -> None:
@@ -409,6 +411,22 @@ class Appliance:
         self.store.label_episode(info.episode_id, info.name, tags=["scripted", f"stroke:{(summary.get('stroke') or {}).get('outcome', 'none')}"])
         self.set_mode("hold")
         return info
+
+    # --- improvement sessions (the panel's Improve tab) ------------------------
+    def start_improvement(self, demo_id: int, board: str):
+        from appliance import improvement
+
+        return improvement.start(self, demo_id, board)
+
+    def resume_improvement(self, session_id: int):
+        from appliance import improvement
+
+        return improvement.resume(self, session_id)
+
+    def improvement_sessions(self) -> list:
+        from appliance import improvement
+
+        return improvement.summaries(self)
 
     # --- export -----------------------------------------------------------------
     def export(self, fmt: str, out_dir: str, episode_ids: list[int] | None, progress: Progress | None = None) -> str:

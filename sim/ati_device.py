@@ -151,8 +151,10 @@ class EmulatedNetCanOem:
         drift_per_kelvin: Sequence[float] = DEFAULT_DRIFT_PER_KELVIN,
         seed: int = 0,
         clock: Callable[[], float] = time.monotonic,
+        rated_range: Sequence[float] = MINI45_RATED_RANGE,
     ) -> None:
-        """noise_std (6,) N/Nm 1 sigma; offset (6,) N/Nm zero offset;
+        """rated_range (6,) N/Nm: the calibration's range (gauges saturate ~1.25x beyond);
+        noise_std (6,) N/Nm 1 sigma; offset (6,) N/Nm zero offset;
         drift_per_kelvin (6,) N/K, Nm/K; calibration_matrix (6, 6) counts per
         gauge count (default: a Mini45 SI-145-5-like matrix for N and Nm
         counts); force/torque_unit_code: the units the counts are in."""
@@ -166,7 +168,9 @@ class EmulatedNetCanOem:
         self.counts_per_force, self.counts_per_torque = counts_per_force, counts_per_torque
         self.force_unit_code, self.torque_unit_code = force_unit_code, torque_unit_code
         if calibration_matrix is None:
-            calibration_matrix = calibration_from_response(mini45_gauge_response(), counts_per_force, counts_per_torque)
+            calibration_matrix = calibration_from_response(
+                mini45_gauge_response(np.asarray(rated_range, dtype=float)), counts_per_force, counts_per_torque
+            )
         self.calibration_matrix = np.asarray(calibration_matrix, dtype=np.float32).astype(float)
         if force_unit_code not in codec.FORCE_UNITS or torque_unit_code not in codec.TORQUE_UNITS:
             raise ValueError(f"unknown unit codes force={force_unit_code} torque={torque_unit_code} (HARDWARE.md 2a)")

@@ -72,6 +72,7 @@ class EmulatorConfig:
     control_port: int | None = DEFAULT_CONTROL_PORT  # None: no control channel; 0: any free
     ft_port: int | None = 0  # emulated ATI NETCANOEM behind socketcand on 127.0.0.1; None: no sensor
     ft_seed: int = 0  # the emulated sensor's noise
+    ft_calibration: str = "SI-580-20"  # the emulated Mini45's calibration (drivers.ati.sensor.MINI45_CALIBRATIONS)
     duration_s: float | None = None
     spin_s: float = 0.0003  # spin this long before each tick (select() oversleeps)
     msr_faults: FaultConfig = field(default_factory=FaultConfig)
@@ -174,7 +175,10 @@ def _start_ft_device(config: EmulatorConfig, wrench_source):
     from sim.ati_device import EmulatedNetCanOem
     from sim.socketcand_server import SocketcandServer
 
-    device = EmulatedNetCanOem(None, wrench_source, seed=config.ft_seed)
+    from drivers.ati.sensor import MINI45_CALIBRATIONS
+
+    device = EmulatedNetCanOem(None, wrench_source, seed=config.ft_seed,
+                               rated_range=MINI45_CALIBRATIONS[config.ft_calibration])
     return SocketcandServer(device.handle, port=config.ft_port).start()
 
 

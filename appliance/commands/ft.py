@@ -20,7 +20,7 @@ from drivers.ati.bus import SOCKETCAND_DEFAULT_PORT
 from drivers.ati.connect import PROTOCOLS, FtConnection, open_sensor
 from drivers.ati.errors import FtConfigError, FtError, FtTimeoutError
 from drivers.ati.rdt_codec import RDT_PORT
-from drivers.ati.sensor import DeviceInfo, FtSample, FtSensor
+from drivers.ati.sensor import DEFAULT_CALIBRATION, MINI45_CALIBRATIONS, DeviceInfo, FtSample, FtSensor
 EXIT_OK, EXIT_ERROR, EXIT_NO_ANSWER, EXIT_USAGE = 0, 1, 2, 2
 
 
@@ -59,6 +59,8 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="RDT / Net F/T CAN: counts per N (RDT default 1e6, Net F/T CAN default 100, unconfirmed)")
     parser.add_argument("--counts-per-torque", type=float, default=None,
                         help="RDT / Net F/T CAN: counts per Nm (RDT default 1e6, Net F/T CAN default 1000, unconfirmed)")
+    parser.add_argument("--calibration", choices=sorted(MINI45_CALIBRATIONS), default=DEFAULT_CALIBRATION,
+                        help=f"the sensor's calibration, for saturation (default {DEFAULT_CALIBRATION})")
     parser.add_argument("--json", action="store_true", help="one JSON object per line")
 
 
@@ -67,6 +69,7 @@ def _open_sensor(args: argparse.Namespace) -> FtSensor:
         protocol=args.protocol, interface=args.interface, channel=args.channel, host=args.host, port=args.port,
         base_id=args.base_id, bitrate=args.bitrate, timeout_s=args.timeout_s,
         counts_per_force=args.counts_per_force, counts_per_torque=args.counts_per_torque,
+        calibration=args.calibration,
     ))
 
 

@@ -5,6 +5,7 @@ import argparse
 
 from appliance.config import resolve_data_dir
 from appliance.service import Appliance
+from ui.panel import Panel
 
 
 def add_parser(subparsers) -> None:
@@ -21,7 +22,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"appliance: robot = {where}; link listening on {app.link.address[0]}:{app.link.address[1]}; data in {data_dir}", flush=True)
         app.set_mode("hold")
         app.wait_connected()
-        print("appliance: KRC in CMD, robot holding. Ctrl-C stops.", flush=True)
-        app.run_until_interrupted(duration_s=args.duration)
+        panel = Panel(app, host=config.panel.host, port=config.panel.port,
+                      require_token=config.panel.require_token, data_dir=data_dir).start()
+        try:
+            print(f"appliance: KRC in CMD, robot holding; panel at {panel.url}. Ctrl-C stops.", flush=True)
+            app.run_until_interrupted(duration_s=args.duration)
+        finally:
+            panel.stop()
     print("appliance: stopped cleanly", flush=True)
     return 0

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.signal import butter, filtfilt
 
 from appliance.errors import UserError
 from appliance.learning.dmp import DMP, fit_dmp
@@ -158,8 +159,19 @@ def reproduction_rmse(rollout: dict, demo: dict) -> dict[str, float]:
             "normal_force_n": float(np.sqrt(np.mean(force ** 2)))}
 
 
+def _low_pass(values: np.ndarray, t_s: np.ndarray, cutoff_hz: float) -> np.ndarray:
+    """Zero-phase second-order Butterworth low-pass of a uniformly sampled signal."""
+    if len(values) < 16 or len(t_s) < 2:
+        return values
+    rate_hz = 1.0 / float(np.median(np.diff(t_s)))
+    if cutoff_hz >= 0.5 * rate_hz:
+        return values
+    b, a = butter(2, cutoff_hz / (0.5 * rate_hz))
+    return filtfilt(b, a, values)
+
+
 def demo_arrays_from_episode(episode, normal_force_sign: float = 1.0, contact_fraction: float = 0.05,
-                             margin_s: float = 0.1) -> dict[str, np.ndarray]:
+                             margin_s: float = 0.1, cutoff_hz: float = 10.0) -> dict[str, np.ndarray]:
     """A recorded demonstration (recorder.reader.Episode) as demonstration arrays.
 
     Pose: the measured TCP pose. Normal force: the compensated F/T force along base z,
@@ -167,12 +179,14 @@ def demo_arrays_from_episode(episode, normal_force_sign: float = 1.0, contact_fr
     on it (calibration/tool_load.py), so the board pushing the plane up reads as +z in a
     z-up base: sign +1; pass -1 for a setup whose base z points down.
 
+    The force is low-pass filtered (zero-phase, ``cutoff_hz``) first: contact chatter
+    and sensor noise are not part of the skill, and the DMP fit differentiates.
     Only the stroke is imitated: the recording is cut to where the normal force
     exceeds ``contact_fraction`` of its peak, plus ``margin_s`` either side (carrying
     the plane to the board and lifting it off are the operator's, not the skill).
     """
-    force = np.clip(normal_force_sign * np.asarray(episode.wrench_ft_base)[:, 2], 0.0, None)
     t = np.asarray(episode.krc_t_s, dtype=float)  # the robot's clock (in lockstep the host's runs otherwise)
+    force = np.clip(_low_pass(normal_force_sign * np.asarray(episode.wrench_ft_base)[:, 2], t, cutoff_hz), 0.0, None)
     keep = slice(None)
     if force.size and force.max() > 0.0:
         touching = np.flatnonzero(force > contact_fraction * force.max())

@@ -14,7 +14,7 @@ from drivers.ati.netft_can import NetFtCanSensor
 from drivers.ati.netft_can_codec import NetFtCanLayout
 from drivers.ati.rdt import RdtSensor
 from drivers.ati.rdt_codec import RDT_PORT
-from drivers.ati.sensor import MINI45_SI_145_5_RANGE, FtSensor
+from drivers.ati.sensor import DEFAULT_CALIBRATION, MINI45_CALIBRATIONS, FtSensor
 
 PROTOCOLS = ("netcanoem", "netft-can", "rdt")
 
@@ -31,15 +31,20 @@ class FtConnection:
     timeout_s: float = 0.5  # connect / probe timeout
     counts_per_force: float | None = None  # RDT / Net F/T CAN only (unconfirmed defaults)
     counts_per_torque: float | None = None
+    calibration: str = DEFAULT_CALIBRATION  # the sensor's calibration: its rated range, for saturation
 
     def __post_init__(self) -> None:
         if self.protocol not in PROTOCOLS:
             raise FtConfigError(f"unknown F/T protocol {self.protocol!r}: use one of {', '.join(PROTOCOLS)}")
+        if self.calibration not in MINI45_CALIBRATIONS:
+            raise FtConfigError(
+                f"unknown sensor calibration {self.calibration!r}: use one of {', '.join(MINI45_CALIBRATIONS)}"
+            )
 
 
 def open_sensor(conn: FtConnection) -> FtSensor:
     """The sensor for ``conn``, not yet connected; raises FtError subclasses."""
-    rated = MINI45_SI_145_5_RANGE
+    rated = MINI45_CALIBRATIONS[conn.calibration]
     if conn.protocol == "rdt":
         options = {
             k: v for k, v in (("counts_per_force", conn.counts_per_force), ("counts_per_torque", conn.counts_per_torque))

@@ -23,7 +23,7 @@ class SafetyLimits:
     max_speed_m_s: float = 0.5
     max_angular_speed_rad_s: float = 2.0
     max_acceleration_m_s2: float = 5.0
-    max_force_n: float = 60.0  # commanded addTcpFT force norm
+    max_force_n: float = 100.0  # commanded addTcpFT force norm (planing presses 20-60 N, explored above)
     max_torque_nm: float = 10.0  # commanded addTcpFT torque, per component
     stop_force_n: float = 200.0  # measured estExtTcpFT force norm that latches STOPPED
     max_step_m: float = 0.0005  # per cycle setpoint translation step

@@ -69,9 +69,9 @@ def test_acceleration():
 
 def test_force_and_torque():
     points = line()
-    points["tcp_ft"][5] = [0, 0, -61, 0, 0, 0]
+    points["tcp_ft"][5] = [0, 0, -101, 0, 0, 0]
     err = _rejected(points)
-    assert (err.limit, err.index, err.value) == ("max force", 5, pytest.approx(61))
+    assert (err.limit, err.index, err.value) == ("max force", 5, pytest.approx(101))
     points["tcp_ft"][5] = [0, 0, -20, 0, 11, 0]
     err = _rejected(points)
     assert (err.limit, err.index, err.value) == ("max torque", 5, pytest.approx(11))
@@ -154,8 +154,8 @@ def test_workspace_and_wrench_clamps():
     f = frame(x=1.2, z=-0.1)
     assert clamp_to_workspace(f, LIMITS)
     assert (f[3], f[11]) == (0.9, 0.0)
-    w = np.array([0.0, 80.0, -60.0, 12.0, -11.0, 1.0])  # |F| = 100
+    w = np.array([0.0, 160.0, -120.0, 12.0, -11.0, 1.0])  # |F| = 200, twice the limit
     assert clamp_wrench(w, LIMITS)
-    np.testing.assert_allclose(w, [0, 48, -36, 10, -10, 1])
+    np.testing.assert_allclose(w, [0, 80, -60, 10, -10, 1])
     w = np.array([0, 0, -20.0, 0, 0, 0])
     assert not clamp_wrench(w, LIMITS)

@@ -1,0 +1,111 @@
+"""The supervised planing session as the panel drives it, one stroke at a time.
+
+Wraps ``appliance.trials.planing_session.PlaningSession`` (what is stored,
+resumed and learned) and the emulator's stroke runner (how a stroke is run
+over the real FRI path) behind the small interface of
+``ui/improve_protocol.py``: preview the next stroke, run it, enter its chips
+weight, correct one, read progress and the report. The session never moves the
+robot by itself: every stroke is the operator's ``run_next_stroke``.
+"""
+from __future__ import annotations
+
+import json
+import threading
+
+from appliance.api import MotionPreview, Progress, SessionReport, StrokeRequest
+from appliance.errors import UserError
+from appliance.trials.emulator_runner import EmulatorStrokeRunner, stroke_points
+from appliance.trials.imitation import demo_arrays_from_episode
+from appliance.trials.planing_session import SESSION_KIND, PlaningSession, SessionSettings
+from ui.improve_protocol import ChipEntry, SessionProgress, SessionSummary
+
+
+class PanelSession:
+    """One planing session run from the panel on ``app`` (appliance.service.Appliance)."""
+
+    def __init__(self, app, session: PlaningSession):
+        self.app = app
+        self.session = session
+        self.session_id = session.session_id
+        state_path = app.data_dir / "trials" / f"session-{session.session_id}" / "emulated_board.npz"
+        self._runner = EmulatorStrokeRunner(app, session.board, seed=session.settings.seed, state_path=str(state_path))
+        self._lock = threading.Lock()  # one stroke or entry at a time
+
+    def request(self) -> StrokeRequest | None:
+        pending = self.session.pending()
+        return pending if pending is not None and pending.awaiting == "weight" else None
+
+    def preview_next(self) -> MotionPreview:
+        pending = self.session.pending()
+        if pending is None:
+            raise UserError("the session is finished: no stroke to run")
+        if pending.awaiting == "weight":
+            raise UserError(f"enter the chips weight of stroke {pending.stroke_index + 1} first")
+        points = stroke_points(self.session.next_stroke_policy())
+        what = f"stroke {pending.stroke_index + 1}/{self.session.total_strokes} ({pending.phase} {pending.phase_index + 1})"
+        return self.app.preview(points, f"plane {what} on board {self.session.board}")
+
+    def run_next_stroke(self, progress: Progress | None = None) -> StrokeRequest:
+        with self._lock:
+            self.preview_next()  # the same refusals, before anything moves
+            if progress:
+                progress(0.0, "stroke running")
+            outcome = self._runner.run_stroke(self.session.next_stroke_policy())
+            self.session.record_stroke(outcome)
+            if progress:
+                progress(1.0, "stroke done: weigh the chips")
+            return self.request()
+
+    def enter_weight(self, grams) -> None:
+        with self._lock:
+            self.session.enter_weight(grams)
+
+    def correct_weight(self, stroke_index: int, grams, reason: str) -> None:
+        with self._lock:
+            self.session.correct_weight(stroke_index, grams, reason)
+
+    def progress(self) -> SessionProgress:
+        pending = self.session.pending()
+        done = sum(1 for entry in self.session.weights())
+        return SessionProgress(
+            strokes_done=done,
+            strokes_total=self.session.total_strokes,
+            phase="done" if pending is None else pending.phase,
+            finished=pending is None,
+        )
+
+    def weights(self) -> list[ChipEntry]:
+        return [
+            ChipEntry(w["stroke_index"], w["phase"], float(w["grams"]), w["reason"] if w["corrected"] else "")
+            for w in self.session.weights()
+        ]
+
+    def report(self) -> SessionReport:
+        return self.session.report()
+
+
+def start(app, demo_id: int, board: str, settings: SessionSettings | None = None) -> PanelSession:
+    """A new session imitating demonstration ``demo_id`` on ``board``."""
+    episode = app.episode_arrays(demo_id)
+    session = PlaningSession.create(app.store, demo_arrays_from_episode(episode), board,
+                                    settings or SessionSettings(), demo_episode_id=demo_id)
+    return PanelSession(app, session)
+
+
+def resume(app, session_id: int) -> PanelSession:
+    return PanelSession(app, PlaningSession.resume(app.store, session_id))
+
+
+def summaries(app) -> list[SessionSummary]:
+    """Every planing session, newest first."""
+    out = []
+    for row in reversed(app.store.list_sessions()):
+        config = json.loads(row["config_json"])
+        if config.get("kind") != SESSION_KIND:
+            continue
+        session = PlaningSession.resume(app.store, row["id"])
+        out.append(SessionSummary(
+            session_id=row["id"], board=session.board, demo_id=config.get("demo_episode_id") or 0,
+            strokes_done=len(session.weights()), strokes_total=session.total_strokes, finished=session.finished,
+        ))
+    return out
