@@ -408,6 +408,9 @@ class Appliance:
             self.set_mode("hold")
             raise UserError(f"the scripted demonstration failed: {exc}") from None
         info = self.stop_recording()
+        if self.client.status().mode == LinkMode.STOPPED:
+            self.message = "the demonstration latched the e-stop (measured force beyond the stop limit)"
+            raise UserError(f"{self.message}; episode {info.episode_id} is kept, reset the e-stop to go on")
         self.store.label_episode(info.episode_id, info.name, tags=["scripted", f"stroke:{(summary.get('stroke') or {}).get('outcome', 'none')}"])
         self.set_mode("hold")
         return info

@@ -50,7 +50,7 @@ DAMPING_N_S_M = 250.0
 WRIST_GAINS = (100.0, 3.0)
 #: The planner's slow integral of the along-grain lag (1/s): it pushes harder while the plane lags.
 LAG_INTEGRAL_PER_S = 3.0
-MAX_PUSH_N = 400.0
+MAX_PUSH_N = 250.0
 MAX_LAG_PUSH_N = 150.0  # the most the planner adds for a lagging plane
 MAX_INTEGRATION_STEP_S = 0.02  # a late update does not count as a long lag
 MAX_TORQUE_NM = 30.0
