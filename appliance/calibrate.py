@@ -229,7 +229,12 @@ def wrist_frames(config, data_dir: str | Path) -> WristFrames:
         return emulator_wrist_frames(config.emulator.scene)
     try:
         return latest_calibration(calibration_dir(data_dir)).frames
-    except CalibrationError:
+    except CalibrationError as exc:
+        if not config.sensor.pose_in_robot_frame:
+            raise UserError(
+                "the sensor's pose on the robot's reported frame is not known: set [sensor] pose_in_robot_frame "
+                f"(x, y, z m, rotation vector rad) or calibrate once with it ({exc})"
+            ) from None
         pose = np.asarray(config.sensor.pose_in_robot_frame, dtype=float)
         T = np.eye(4)
         T[:3, :3] = Rotation.from_rotvec(pose[3:]).as_matrix()

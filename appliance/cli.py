@@ -33,15 +33,22 @@ def _add_common_options(parser: argparse.ArgumentParser, default) -> None:
         )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def command_names() -> list[str]:
+    """The subcommand modules' names (no import)."""
+    return sorted(info.name for info in pkgutil.iter_modules(commands.__path__))
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``only``, just that subcommand's module is imported
+    (each pulls in MuJoCo, Viser or SciPy: seconds that a single command need not pay)."""
     parser = argparse.ArgumentParser(
         prog="appliance",
         description="Lab appliance for robot skill learning (KUKA LWR 4+ FRI, ATI F/T, MuJoCo emulator).",
     )
     _add_common_options(parser, default=None)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
-        module = importlib.import_module(f"{commands.__name__}.{info.name}")
+    for name in [only] if only else command_names():
+        module = importlib.import_module(f"{commands.__name__}.{name}")
         if not (hasattr(module, "add_parser") and hasattr(module, "run")):
             continue
         before = set(sub.choices)
@@ -55,8 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    names = set(command_names())
+    chosen = next((a for a in argv if a in names), None)
+    args = build_parser(only=chosen).parse_args(argv)
     try:
         # Loaded before any command runs, so a bad file is refused up front.
         args.app_config = load_config(args.config)

@@ -49,9 +49,10 @@ class SensorConfig:
     base_id: int = 0x20
     calibration: str = "SI-580-20"  # the Mini45's calibration: SI-145-5 or SI-580-20 (its rated range)
     # The sensor frame in the frame the robot reports (msr_cart_pos): x, y, z
-    # metres and a rotation vector (rad). A real robot's default until the
-    # first calibration file records it; the emulator takes it from its model.
-    pose_in_robot_frame: list = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    # metres and a rotation vector (rad); empty: not known. A real robot needs
+    # it until the first calibration file records it; the emulator takes it
+    # from its model.
+    pose_in_robot_frame: list = field(default_factory=list)
 
 
 @dataclass
@@ -80,7 +81,7 @@ class Config:
         if not 1.0 <= self.robot.cycle_ms <= 100.0:
             raise ConfigError(f"robot.cycle_ms must be 1..100 ms (FRI's range), got {self.robot.cycle_ms}")
         pose = self.sensor.pose_in_robot_frame
-        if len(pose) != 6 or not all(isinstance(v, (int, float)) for v in pose):
+        if pose and (len(pose) != 6 or not all(isinstance(v, (int, float)) for v in pose)):
             raise ConfigError("sensor.pose_in_robot_frame must be 6 numbers: x, y, z (m), rotation vector (rad)")
         if not 0 <= self.sensor.base_id <= 0x7F:
             raise ConfigError(f"sensor.base_id must be 0..0x7F, got {self.sensor.base_id:#x}")

@@ -22,6 +22,7 @@ from appliance.config import Config
 from appliance.errors import UserError
 from appliance.store import SessionStore
 from calibration.errors import CalibrationError
+from calibration.frames import WristFrames
 from calibration.store import latest_calibration
 from calibration.tare import retare_tool_load
 from drivers.ati.connect import FtConnection
@@ -115,7 +116,7 @@ class Appliance:
             ).start(timeout_s)
             self.client = self.link.client()
             self.data_dir.mkdir(parents=True, exist_ok=True)
-            self._wrist = wrist_frames(self.config, self.data_dir)
+            self._wrist = self._wrist_frames()
             self.store = SessionStore(self.data_dir)
             self.recovered = recover_all(self.data_dir, self.store)
             self.recorder = Recorder(self.data_dir, self.store, compensator=self._compensator())
@@ -178,6 +179,13 @@ class Appliance:
             self.client.reset()
         except LinkCommandError as exc:
             raise UserError(str(exc)) from None
+
+    def _wrist_frames(self) -> WristFrames:
+        try:
+            return wrist_frames(self.config, self.data_dir)
+        except UserError as exc:
+            print(f"appliance: warning: {exc}; base-frame wrenches assume the sensor axes are the robot's", file=sys.stderr)
+            return WristFrames(T_flange_sensor=np.eye(4), T_sensor_tool=np.eye(4))
 
     def load_calibration(self) -> None:
         """Use the newest calibration file under data_dir/calibration (if any)."""

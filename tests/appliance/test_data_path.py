@@ -15,6 +15,13 @@ from appliance.service import Appliance
 from recorder.reader import load_episode
 
 
+def _free_ports_toml(directory):
+    """An appliance.toml with every port free (nothing collides with another appliance)."""
+    path = directory / "appliance.toml"
+    path.write_text("[robot]\nlisten_port = 0\n[emulator]\ncontrol_port = 0\n[panel]\nport = 0\n")
+    return path
+
+
 def _config() -> Config:
     cfg = Config()
     cfg.robot.listen_port = 0
@@ -64,7 +71,7 @@ def test_30_s_of_emulated_teaching_at_1_khz_every_cycle_every_channel(tmp_path):
 
 def test_kill_9_mid_recording_loses_at_most_0_2_s(tmp_path):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "appliance", "--data-dir", str(tmp_path), "record", "--duration", "60"],
+        [sys.executable, "-m", "appliance", "--config", str(_free_ports_toml(tmp_path)), "--data-dir", str(tmp_path), "record", "--duration", "60"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     recordings = tmp_path / "recordings"

@@ -12,6 +12,13 @@ from appliance.service import Appliance
 from recorder.reader import load_episode
 
 
+def _free_ports_toml(directory):
+    """An appliance.toml with every port free (nothing collides with another appliance)."""
+    path = directory / "appliance.toml"
+    path.write_text("[robot]\nlisten_port = 0\n[emulator]\ncontrol_port = 0\n[panel]\nport = 0\n")
+    return path
+
+
 def _config() -> Config:
     cfg = Config()
     cfg.robot.listen_port = 0
@@ -60,7 +67,7 @@ def test_recording_twice_is_refused(app):
 
 def test_record_command_prints_the_episode_path(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "appliance", "--data-dir", str(tmp_path), "record", "--duration", "1"],
+        [sys.executable, "-m", "appliance", "--config", str(_free_ports_toml(tmp_path)), "--data-dir", str(tmp_path), "record", "--duration", "1"],
         capture_output=True, text=True, timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
@@ -72,7 +79,7 @@ def test_record_command_prints_the_episode_path(tmp_path):
 
 def test_record_without_duration_is_a_one_line_error(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "appliance", "--data-dir", str(tmp_path), "record"],
+        [sys.executable, "-m", "appliance", "--config", str(_free_ports_toml(tmp_path)), "--data-dir", str(tmp_path), "record"],
         capture_output=True, text=True, timeout=60,
     )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr and "--duration" in proc.stderr

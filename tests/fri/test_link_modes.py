@@ -77,10 +77,10 @@ def test_far_setpoint_is_ramped_not_jumped(bench):
 
 def test_commanded_force_is_clamped_per_cycle(bench):
     _commanding(bench)
-    points = trajectory([frame()] * 50, tcp_ft=(0, 0, -90, 0, 0, 0))  # unchecked: beyond 60 N
+    points = trajectory([frame()] * 50, tcp_ft=(0, 0, -150, 0, 0, 0))  # unchecked: beyond 100 N
     bench.link.start_trajectory(1, _load(bench, points), len(points))
     cmd = bench.cycle()
-    np.testing.assert_allclose(cmd["add_tcp_ft"], [0, 0, -60, 0, 0, 0])
+    np.testing.assert_allclose(cmd["add_tcp_ft"], [0, 0, -100, 0, 0, 0])
 
 
 def test_stream_running_dry_makes_the_robot_hold(make_bench):

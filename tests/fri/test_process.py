@@ -97,7 +97,7 @@ def test_execute_checks_before_sending(link_process):
     client.wait_commanding(5.0)
     before = proc._setpoints.write_count
     here = client.status().msr_cart_pos
-    bad = trajectory([here] * 10, tcp_ft=(0, 0, -100, 0, 0, 0))
+    bad = trajectory([here] * 10, tcp_ft=(0, 0, -150, 0, 0, 0))
     with pytest.raises(TrajectoryRejected, match="max force"):
         client.execute(bad)
     far = trajectory([frame(x=0.2)] * 10)

@@ -4,6 +4,8 @@ the real appliance in test_browser_appliance.py."""
 import sys
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).parent))
 
 import scenarios  # noqa: E402
@@ -49,6 +51,9 @@ def test_closing_the_controlling_client_mid_motion_puts_the_robot_into_hold(pane
         api.close()
 
 
+# A timing target: measured by bench/bench_panel.py; here only on demand (make soak),
+# since a loaded 2-core CI machine says nothing about the panel's own cost.
+@pytest.mark.slow
 def test_buttons_answer_within_200_ms(fake_api, panel_factory, browser_context_factory):
     panel = panel_factory(fake_api)
     scenarios.panel_stays_responsive(browser_context_factory, panel.url, fake_api, clicks=10)
