@@ -23,6 +23,7 @@ own convention (the KRC's codes are not public): ``KrcError``,
 from __future__ import annotations
 
 import enum
+import struct
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -33,6 +34,7 @@ from drivers.fri.codec import (
     CMD_DTYPE,
     CMD_SIZE,
     FLAGS_FOR_CONTROL,
+    MSR_DTYPE,
     NUM_JOINTS,
     STRATEGY_TO_CONTROL,
     CmdFlags,
@@ -65,6 +67,34 @@ _CART_FIELDS = {
     CmdFlags.CARTDAMP: "cart_damping",
 }
 _FIELDS_FOR_FLAG = {**_JOINT_FIELDS, **_CART_FIELDS}
+_HEADER_STRUCT = struct.Struct("<4H")  # send_seq, refl_seq, packet_size, datagram_id
+_ALLOWED_FLAGS = {int(control): int(flags) for control, flags in FLAGS_FOR_CONTROL.items()}
+
+
+def _field_byte_mask(dtype: np.dtype, names) -> np.ndarray:
+    """Byte mask (itemsize,) of bool: True on the bytes of the named fields of ``dtype``."""
+    mask = np.zeros(dtype.itemsize, dtype=bool)
+    for name in names:
+        sub, offset = dtype.fields[name][:2]
+        mask[offset : offset + sub.itemsize] = True
+    return mask
+
+
+#: The measurement fields the KRC rewrites every cycle, as one structured view
+#: (same offsets as MSR_DTYPE) so one tuple assignment writes them all.
+_CYCLE_FIELDS = (
+    "send_seq", "refl_seq", "krl_bool", "timestamp", "state", "quality",
+    "answer_rate", "latency", "jitter", "miss_rate", "miss_counter",
+    "power", "control", "error", "warning",
+)
+_CYCLE_DTYPE = np.dtype(
+    {
+        "names": list(_CYCLE_FIELDS),
+        "formats": [MSR_DTYPE.fields[name][0] for name in _CYCLE_FIELDS],
+        "offsets": [MSR_DTYPE.fields[name][1] for name in _CYCLE_FIELDS],
+        "itemsize": MSR_DTYPE.itemsize,
+    }
+)
 
 
 class KrcError(enum.IntFlag):
@@ -80,6 +110,12 @@ class KrcWarning(enum.IntFlag):
 
     FLAGS_MISMATCH = 0x0001  # the newest command's flags do not fit the control mode: not executed
     START_REFUSED = 0x0002  # a start request waits for quality or drive power
+
+
+# Plain ints for the per-cycle bit tests: enum operators are slow Python calls.
+_FLAGS_MISMATCH = int(KrcWarning.FLAGS_MISMATCH)
+_START_REFUSED = int(KrcWarning.START_REFUSED)
+_INTERPOLATION = int(KrcError.INTERPOLATION)
 
 
 class KrcConfigError(ValueError):
@@ -177,6 +213,20 @@ class Krc:
         self._jnt_offset = np.asarray(cfg.jnt_pos_fri_offset_rad, dtype=np.float32)
         self._cart_offset = np.asarray(cfg.cart_pos_fri_offset, dtype=np.float32)
         self._steps = cfg.physics_steps_per_cycle
+        # msr, current and latest stay the same records for the KRC's life:
+        # views of them are made once (numpy field indexing costs per call).
+        self._latest_bytes = memoryview(self.latest.reshape(1).view(np.uint8))
+        self._current_u8 = self.current.reshape(1).view(np.uint8)
+        self._latest_u8 = self.latest.reshape(1).view(np.uint8)
+        self._copy_masks: dict[int, np.ndarray] = {}  # cmd_flags -> bytes _execute_latest takes over
+        self._msr_cycle = self.msr.view(_CYCLE_DTYPE)
+        m, c = self.msr, self.current
+        self._msr_jnt_pos, self._msr_cart_pos = m["msr_jnt_pos"], m["msr_cart_pos"]
+        self._msr_cmd_jnt_pos, self._msr_cmd_cart_pos = m["cmd_jnt_pos"], m["cmd_cart_pos"]
+        self._cur_jnt_pos, self._cur_cart_pos = c["jnt_pos"], c["cart_pos"]
+        self._latest_send_seq = 0
+        self._acks_of = None  # the handshake the cached krl_bool values belong to
+        self._acks = (0, 0)  # krl_bool when not acknowledging, when acknowledging
         self._init_constant_fields()
 
     def _init_constant_fields(self) -> None:
@@ -231,15 +281,15 @@ class Krc:
         if len(data) != CMD_SIZE:
             self.counters.malformed += 1
             return False
-        rec = np.frombuffer(data, dtype=CMD_DTYPE, count=1)[0]
-        if rec["datagram_id"] != CMD_DATAGRAM_ID or rec["packet_size"] != CMD_SIZE:
+        send_seq, refl, packet_size, datagram_id = _HEADER_STRUCT.unpack_from(data)
+        if datagram_id != CMD_DATAGRAM_ID or packet_size != CMD_SIZE:
             self.counters.malformed += 1
             return False
-        self.latest[()] = rec
+        self._latest_bytes[:] = memoryview(data).cast("B")
+        self._latest_send_seq = send_seq
         self._has_command = True
         self._new_command = True
         self.counters.commands += 1
-        refl = int(rec["refl_seq"])
         self._answered_seq = refl
         self.grader.on_answer(refl, now_s)
         return True
@@ -281,7 +331,7 @@ class Krc:
             self._leave_cmd(KrcError(0))
             return
         if self._new_command:
-            self._execute(self.latest)
+            self._execute_latest()
 
     def _leave_cmd(self, reason: KrcError) -> None:
         self.state = FriState.MON
@@ -298,8 +348,10 @@ class Krc:
                 self.control = control
                 self._sync_command_to_measured()
         if hs.requested(cmd) != hs.start_value:
-            self.error &= ~KrcError.INTERPOLATION
-            self.warning &= ~KrcWarning.START_REFUSED
+            if int(self.error) & _INTERPOLATION:
+                self.error &= ~KrcError.INTERPOLATION
+            if int(self.warning) & _START_REFUSED:
+                self.warning &= ~KrcWarning.START_REFUSED
             return
         if not self.power_on or self.quality < self.config.min_quality_to_start:
             self.warning |= KrcWarning.START_REFUSED
@@ -313,7 +365,7 @@ class Krc:
         self.state = FriState.CMD
         self.error = KrcError(0)
         self.counters.cmd_entries += 1
-        self._execute(cmd)
+        self._execute_latest()
 
     def _mirrors_current(self, cmd) -> bool:
         cfg = self.config
@@ -323,42 +375,56 @@ class Krc:
         diff = np.max(np.abs(cmd["jnt_pos"] - self.current["jnt_pos"]))
         return bool(diff <= cfg.jnt_mirror_tol_rad)
 
-    def _execute(self, cmd) -> None:
-        """Take the command's fields into the current command if its flags fit."""
-        flags = int(cmd["cmd_flags"])
-        allowed = int(FLAGS_FOR_CONTROL[self.control])
+    def _execute_latest(self) -> None:
+        """Take the latest command's flagged fields into the current command if its flags fit."""
+        flags = int(self.latest["cmd_flags"])
+        allowed = _ALLOWED_FLAGS[int(self.control)]
         if flags == 0 or flags & ~allowed:
             self.warning |= KrcWarning.FLAGS_MISMATCH
             self.counters.flags_mismatch += 1
             return
-        self.warning &= ~KrcWarning.FLAGS_MISMATCH
-        for flag, name in _FIELDS_FOR_FLAG.items():
-            if flags & flag:
-                self.current[name] = cmd[name]
-        self.current["cmd_flags"] = flags
+        if int(self.warning) & _FLAGS_MISMATCH:
+            self.warning &= ~KrcWarning.FLAGS_MISMATCH
+        mask = self._copy_masks.get(flags)
+        if mask is None:
+            names = [name for flag, name in _FIELDS_FOR_FLAG.items() if flags & int(flag)] + ["cmd_flags"]
+            mask = self._copy_masks[flags] = _field_byte_mask(CMD_DTYPE, names)
+        np.copyto(self._current_u8, self._latest_u8, where=mask)
+
+    def _krl_bool(self, granted: bool) -> int:
+        """msr krl_bool: only the handshake's acknowledgement bit, set while ``granted``."""
+        if self.handshake is not self._acks_of:
+            values = []
+            for ack in (False, True):
+                record = {"krl_bool": 0}
+                self.handshake.set_ack(record, ack)
+                values.append(record["krl_bool"])
+            self._acks_of, self._acks = self.handshake, tuple(values)
+        return self._acks[granted]
 
     def _fill_measurement(self, stats) -> None:
-        m, c = self.msr, self.current
+        m = self.msr
         self.physics.fill_measurement(m)
         if self.control == ControlMode.CART_IMP:
-            c["jnt_pos"] = m["msr_jnt_pos"]
+            np.copyto(self._cur_jnt_pos, self._msr_jnt_pos)
         else:
-            c["cart_pos"] = m["msr_cart_pos"]
-        np.subtract(c["jnt_pos"], self._jnt_offset, out=m["cmd_jnt_pos"])
-        np.subtract(c["cart_pos"], self._cart_offset, out=m["cmd_cart_pos"])
-        m["send_seq"] = next_seq(int(m["send_seq"]))
-        m["refl_seq"] = self.latest["send_seq"]
-        m["krl_bool"] = 0
-        self.handshake.set_ack(m, self.state == FriState.CMD)
-        m["timestamp"] = self.sim_time_s
-        m["state"] = int(self.state)
-        m["quality"] = int(self.quality)
-        m["answer_rate"] = stats.answer_rate
-        m["latency"] = stats.latency_s
-        m["jitter"] = stats.jitter_s
-        m["miss_rate"] = stats.miss_rate
-        m["miss_counter"] = stats.miss_counter & 0xFFFFFFFF
-        m["power"] = POWER_ALL_DRIVES if self.power_on else 0
-        m["control"] = int(self.control)
-        m["error"] = int(self.error)
-        m["warning"] = int(self.warning)
+            np.copyto(self._cur_cart_pos, self._msr_cart_pos)
+        np.subtract(self._cur_jnt_pos, self._jnt_offset, out=self._msr_cmd_jnt_pos)
+        np.subtract(self._cur_cart_pos, self._cart_offset, out=self._msr_cmd_cart_pos)
+        self._msr_cycle[()] = (
+            next_seq(int(m["send_seq"])),
+            self._latest_send_seq,
+            self._krl_bool(self.state == FriState.CMD),
+            self.sim_time_s,
+            int(self.state),
+            int(self.quality),
+            stats.answer_rate,
+            stats.latency_s,
+            stats.jitter_s,
+            stats.miss_rate,
+            stats.miss_counter & 0xFFFFFFFF,
+            POWER_ALL_DRIVES if self.power_on else 0,
+            int(self.control),
+            int(self.error),
+            int(self.warning),
+        )
