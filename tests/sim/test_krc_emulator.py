@@ -281,11 +281,14 @@ def test_command_line_streams_and_exits_cleanly(remote, command):
 
     proc = subprocess.Popen(
         [sys.executable, *command, "--remote", f"127.0.0.1:{remote.address[1]}", "--control-port", "0",
-         "--duration", "1.0", "--scene", "bare"],
+         "--ft-port", "0", "--duration", "1.0", "--scene", "bare"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     try:
-        remote.answer_one()  # waits out the interpreter's start
+        # A cold interpreter importing MuJoCo and SciPy takes seconds on a busy host.
+        remote.sock.settimeout(30.0)
+        remote.answer_one()
+        remote.sock.settimeout(2.0)
         msrs = remote.run_for(0.3)
     finally:
         out, err = proc.communicate(timeout=20)
