@@ -26,7 +26,11 @@ toe points at the home pose). A preset board (sim/planing/board.py) is
 centred on the geom: ``along_m = 0`` at ``centre - length / 2``, ``across_m``
 from the centre line. The contact force passed to the model is the measured
 sole-board normal force minus the pull-in applied in the previous cycle
-(the model's calibration assumes the force without the blade's own pull).
+(the model's calibration assumes the force without the blade's own pull),
+through a first-order lag whose time constant is the longer of 10 ms and
+the time the blade takes to travel 8 mm (``NORMAL_FORCE_LAG_S``,
+``NORMAL_FORCE_RELAXATION_M``): the depth of cut follows the force over the
+blade's travel, so a plane at rest keeps the force it had.
 
 Costs per cycle: nothing when idle, one contact read while armed, about
 10 us while cutting (the model call and one external-wrench update). Once
@@ -67,6 +71,15 @@ APPARENT_MASS_EVERY_CYCLES = 10
 #: it the resistance (several times the normal force) and the arm's coupling of
 #: along-grain force into the contact close a one-step loop that oscillates.
 NORMAL_FORCE_LAG_S = 0.010
+#: ... and over the blade's travel: the sole seats the blade into a new depth only
+#: as it moves on, so the force relaxes over this much travel when that takes
+#: longer than NORMAL_FORCE_LAG_S (slow motion; frozen at rest). Without it a
+#: force that rises while the plane is still at rest, or the spike of a few
+#: milliseconds MuJoCo's rigid contact gives when the rocking plane lands
+#: again near the stroke's end, reads as a sustained push on a slow plane and
+#: jams the blade (the model digs in at low speed), which the in-process
+#: runner (the commanded force, no contact dynamics) never sees.
+NORMAL_FORCE_RELAXATION_M = 0.008
 
 
 class PlaningEmulationError(ValueError):
@@ -282,12 +295,13 @@ class PlaningEmulation:
         x = self._along_m()
         dt = t - self._t_prev
         speed = (x - self._x_prev) / dt if dt > 0.0 else 0.0
+        x_prev = self._x_prev
         self._x_prev, self._t_prev = x, t
         measured = contact - self._last_pull_in
         if measured < 0.0:
             measured = 0.0
-        normal = self._normal_lagged + (measured - self._normal_lagged) * (
-            dt / (NORMAL_FORCE_LAG_S + dt) if dt > 0.0 else 0.0)
+        # first order, time constant max(NORMAL_FORCE_LAG_S, NORMAL_FORCE_RELAXATION_M / |speed|)
+        normal = self._normal_lagged + (measured - self._normal_lagged) * _force_gain(dt, abs(x - x_prev))
         self._normal_lagged = normal
         i = self._count
         if dt > 0.0:  # time must increase strictly for finish()
@@ -386,6 +400,17 @@ class PlaningEmulation:
         self.last_result = summary
         self._stroke = None
         self.state = StrokeState.FINISHED
+
+
+def _force_gain(dt_s: float, travel_m: float) -> float:
+    """Gain dt / (tau + dt) of the normal-force lag, tau = max(NORMAL_FORCE_LAG_S, RELAXATION_M / speed).
+
+    Multiplied through by the travel so that a plane at rest (travel 0) gives 0 without a division.
+    """
+    if dt_s <= 0.0 or travel_m <= 0.0:
+        return 0.0
+    tau_travel = max(NORMAL_FORCE_LAG_S * travel_m, NORMAL_FORCE_RELAXATION_M * dt_s)
+    return dt_s * travel_m / (tau_travel + dt_s * travel_m)
 
 
 def _int_arg(name: str, value) -> int:

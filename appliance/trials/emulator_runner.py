@@ -8,10 +8,14 @@ on the emulated lab scale, whose reading comes back with the outcome.
 
 One stroke:
 
-1. approach: hold, move above the rollout's first pose (``approach_height_m``
+1. arm a stroke on the emulator's board (``planing_begin``: preset, seed);
+2. approach: hold, move above the rollout's first pose (``approach_height_m``
    over it, minimum-jerk), then down onto the board, pressing lightly
-   (``seat_depth_m`` below the sole's start height, 2000 N/m);
-2. arm a stroke on the emulator's board (``planing_begin``: preset, seed);
+   (``seat_depth_m`` below the board's top face under the first pose,
+   2000 N/m). The board's face, not the first pose's height: a demonstration
+   cut with a margin before contact starts a little above the board, and a
+   stroke begun in the air (normal axis force-controlled) would hit the board
+   when its force rises;
 3. the rollout as points: its poses, stiffness (4000, 4000, 0, 200, 200, 200)
    so the normal axis is force-controlled, addTcpFT Fz = -normal force
    (pressing the plane on the board), recorded as a "rollout" episode when
@@ -136,12 +140,12 @@ class EmulatorStrokeRunner(StrokeRunner):
         points = stroke_points(arrays, self.stiffness)
         started = time.monotonic()
         self._ensure_holding()
-        self._approach(points[0])
         options = {}
         if self.state_path is not None and not self._state_loaded:
             options["state_path"] = self.state_path
-        self.planing.begin(self.board, self.seed, **options)
+        board_state = self.planing.begin(self.board, self.seed, **options)
         self._state_loaded = True
+        self._approach(points[0], board_state)
 
         recording = self.record and hasattr(self.app, "start_recording")
         episode_id = None
@@ -209,7 +213,7 @@ class EmulatorStrokeRunner(StrokeRunner):
         raise EmulatorRunnerError(f"the move ended {final.trajectory_state.name.lower()}"
                                   + (f": {final.error}" if final.error else ""))
 
-    def _approach(self, first_point) -> None:
+    def _approach(self, first_point, board_state: dict) -> None:
         target = first_point["cart_pos"].reshape(3, 4).copy()
         up = target[:, 2]  # the task frame's z: from the board into the plane
         above = target.copy()
@@ -221,8 +225,15 @@ class EmulatorStrokeRunner(StrokeRunner):
             self._move(high)
             self._move(above)
         seated = target.copy()
-        seated[:, 3] -= self.seat_depth_m * up
+        seated[:, 3] -= (self._height_above_board_m(target[:, 3], board_state) + self.seat_depth_m) * up
         self._move(seated)
+
+    @staticmethod
+    def _height_above_board_m(position_m: np.ndarray, board_state: dict) -> float:
+        """Height (m) of ``position_m`` above the board's top face, along the face's normal."""
+        top = np.asarray(board_state["near_end_world_m"], dtype=float)
+        normal = np.asarray(board_state["up_axis"], dtype=float)
+        return float((position_m - top) @ normal)
 
     def _lift(self) -> None:
         frame = self._current_frame()

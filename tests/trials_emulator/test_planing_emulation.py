@@ -150,3 +150,31 @@ def test_the_emulator_serves_exactly_the_planing_ops():
     from sim import emulator, planing_emulation
 
     assert emulator.PLANING_OPS == planing_emulation.PLANING_OPS
+
+
+def test_a_plane_pressed_at_rest_keeps_the_force_it_had_until_it_moves(bench):
+    """The depth of cut follows the force over the blade's travel: pressing 35 N on a plane at rest does not
+    dig the blade in (a stroke whose force rises before its motion would otherwise jam at once)."""
+    physics, emulation = bench
+    board = "B"
+    y0 = -preset(board).length_m / 2 + demo_spec(board).start_along_m
+    cmd = {"cart_pos": np.zeros(12), "cart_stiffness": np.array([4000, 4000, 2000, 200, 200, 200.0]),
+           "cart_damping": np.full(6, 0.7), "add_tcp_ft": np.zeros(6)}
+    start = physics.tcp_pose()[:3, 3].copy()
+    for k in range(800):
+        s = min(k / 600, 1.0)
+        s = s**3 * (10 - 15 * s + 6 * s * s)
+        cmd["cart_pos"] = _frame(0.55, start[1] + (y0 - start[1]) * s, start[2] + (0.029 - start[2]) * s)
+        physics.step(cmd, CART_IMP)
+    emulation.begin(board, stroke_seed=1)
+    cmd["cart_stiffness"] = np.array([4000, 4000, 0, 200, 200, 200.0])
+    contact = []
+    for k in range(400):  # the setpoint stays put while the pressing force ramps to 35 N
+        cmd["add_tcp_ft"][2] = -35.0 * min(k / 200, 1.0)
+        emulation.before_cycle()
+        physics.step(cmd, CART_IMP)
+        contact.append(physics.contact_normal_force_n())
+    assert np.mean(contact[-100:]) > 30.0  # the board does carry the push
+    assert emulation.state is StrokeState.CUTTING and not emulation._stroke.online_jammed
+    seen = emulation._n[:emulation._count]
+    assert seen.max() < 0.2 * np.mean(contact[-100:])  # the blade has not travelled: the force barely reached it
