@@ -20,7 +20,7 @@ import numpy as np
 class SafetyLimits:
     workspace_min_m: tuple[float, float, float] = (-0.9, -0.9, 0.0)
     workspace_max_m: tuple[float, float, float] = (0.9, 0.9, 1.3)
-    max_speed_m_s: float = 0.5
+    max_speed_m_s: float = 0.6  # a brisk planing stroke peaks near 0.5 m/s
     max_angular_speed_rad_s: float = 2.0
     max_acceleration_m_s2: float = 5.0
     max_force_n: float = 100.0  # commanded addTcpFT force norm (planing presses 20-60 N, explored above)

@@ -47,10 +47,10 @@ def test_workspace_box(axis, value, limit):
 
 
 def test_speed():
-    points = line(dx_per_point=0.0006)  # 0.6 m/s > 0.5
+    points = line(dx_per_point=0.0007)  # 0.7 m/s > 0.6
     err = _rejected(points)
-    assert err.limit == "max speed" and err.index == 1 and err.value == pytest.approx(0.6, rel=1e-6)
-    assert "max speed" in str(err) and "0.5 m/s" in str(err)
+    assert err.limit == "max speed" and err.index == 1 and err.value == pytest.approx(0.7, rel=1e-6)
+    assert "max speed" in str(err) and "0.6 m/s" in str(err)
 
 
 def test_angular_speed():
