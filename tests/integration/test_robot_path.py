@@ -155,7 +155,7 @@ def test_pressing_with_20n_on_the_board_settles_within_10_percent(lockstep_rig):
     _, st = _run(rig, point_to_point(start, near, duration_s=1.0))
     assert st.trajectory_state == TrajectoryState.DONE
     log = SampleLog(rig.client)
-    press_s = 4.0  # simulated seconds: trajectories play on the KRC's clock
+    press_s = 10.0  # simulated seconds: trajectories play on the KRC clock (lockstep runs several times real time)
     press = point_to_point(near, near, duration_s=press_s, stiffness=PRESS_STIFFNESS, tcp_ft=PRESS_FT)
     press_id = rig.client.execute(press)
     rig.client.wait_until(lambda s: s.trajectory_id == press_id, 10.0, "the press to start")
@@ -181,8 +181,9 @@ def test_pressing_with_20n_on_the_board_settles_within_10_percent(lockstep_rig):
     valid = window[window["ft_valid"] == 1]
     near_truth = valid[np.abs(valid["krc_time_s"] - truths[0]["sim_time_s"]) < 0.2]
     assert len(near_truth) >= 5, f"F/T samples in {len(valid)} of {len(window)} cycles"
-    # SI-580-20 (the emulator's calibration) resolves about 5 mNm
-    _assert_within(near_truth["ft_wrench"].mean(axis=0) - offset, truth_wrench, [0.3, 0.3, 0.3, 0.03, 0.03, 0.03],
+    # Torques: the contact's centre of pressure wanders by millimetres between the
+    # truth snapshots and the F/T window (20 N x 2 mm = 0.04 Nm).
+    _assert_within(near_truth["ft_wrench"].mean(axis=0) - offset, truth_wrench, [0.3, 0.3, 0.3, 0.06, 0.06, 0.06],
                    "tared F/T wrench while pressing")
 
     # at the end the hold takes the measured height (z was free): no pull into the board
