@@ -9,6 +9,8 @@ robot holding. Everything binds loopback unless configured otherwise.
 from __future__ import annotations
 
 import dataclasses
+import functools
+import os
 import socket
 import sys
 import time
@@ -39,7 +41,17 @@ from recorder.recovery import recover_all
 
 
 def _episode_summary(path: str) -> tuple[float, float]:
-    """Duration (s) and peak compensated contact force (N) of a recorded episode."""
+    """Duration (s) and peak compensated contact force (N) of a recorded episode
+    (read once per file version: listing episodes must not reread every file)."""
+    try:
+        stat = os.stat(path)
+    except OSError:
+        return 0.0, 0.0
+    return _episode_summary_of(path, stat.st_size, stat.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=4096)
+def _episode_summary_of(path: str, _size: int, _mtime_ns: int) -> tuple[float, float]:
     try:
         ep = load_episode(path)
     except (EpisodeReadError, OSError):
@@ -397,7 +409,7 @@ class Appliance:
             control.push("handle", force.tolist(), [0.0, 0.0, 0.0])
 
     def run_scripted_demonstrator(
-        self, board: str, seed: int = 0, name: str = "", progress: Progress | None = None
+        self, board: str, progress: Progress | None = None, *, seed: int = 0, name: str = ""
     ) -> EpisodeInfo:
         """Emulator only: the virtual demonstrator guides the arm in teach mode
         through one planing stroke on ``board`` while it is recorded."""

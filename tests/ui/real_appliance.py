@@ -1,25 +1,5 @@
-"""Starting the REAL appliance.service.Appliance on the emulator for the browser tests.
-
-While the service does not yet implement the whole ApplianceApi, the tests
-that need it are skipped with the list of missing methods."""
+"""Starting the REAL appliance.service.Appliance on the emulator for the browser tests."""
 from __future__ import annotations
-
-import inspect
-
-from appliance.api import ApplianceApi
-
-API_METHODS = [
-    name for name, value in vars(ApplianceApi).items() if inspect.isfunction(value) and not name.startswith("_")
-]
-
-
-def missing_api_methods() -> list[str]:
-    """The ApplianceApi methods appliance.service.Appliance lacks (all of them if it does not import)."""
-    try:
-        from appliance.service import Appliance
-    except Exception as exc:  # noqa: BLE001 - reported as the skip reason
-        return [f"(appliance.service does not import: {exc})"]
-    return [name for name in API_METHODS if not callable(getattr(Appliance, name, None))]
 
 
 def start_appliance(data_dir):
