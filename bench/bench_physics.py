@@ -29,6 +29,8 @@ import mujoco
 import numpy as np
 
 from drivers.fri.codec import (
+    CMD_DTYPE,
+    MSR_DTYPE,
     FLAGS_FOR_CONTROL,
     ControlMode,
     FriState,
@@ -43,26 +45,6 @@ from sim.arm_physics import CART_IMP, ArmPhysics
 from sim.kinematics import frame12_from_pose
 from sim.krc import Krc, KrcConfig
 
-COMMAND_DTYPE = np.dtype(
-    [
-        ("cart_pos", "<f4", (12,)),
-        ("add_tcp_ft", "<f4", (6,)),
-        ("cart_stiffness", "<f4", (6,)),
-        ("cart_damping", "<f4", (6,)),
-    ]
-)
-MEASUREMENT_DTYPE = np.dtype(
-    [
-        ("msr_jnt_pos", "<f4", (7,)),
-        ("msr_cart_pos", "<f4", (12,)),
-        ("msr_jnt_trq", "<f4", (7,)),
-        ("est_ext_jnt_trq", "<f4", (7,)),
-        ("est_ext_tcp_ft", "<f4", (6,)),
-        ("jacobian", "<f4", (42,)),
-        ("mass_matrix", "<f4", (49,)),
-        ("gravity", "<f4", (7,)),
-    ]
-)
 PRESS_STIFFNESS = [4000.0, 4000.0, 0.0, 300.0, 300.0, 300.0]
 PRESS_FORCE = [0.0, 0.0, -20.0, 0.0, 0.0, 0.0]
 PRESS_SETTLE_STEPS = 1500
@@ -78,7 +60,7 @@ def _bare_steps_per_s(arm: ArmPhysics, steps: int) -> float:
 
 
 def _press_command(arm: ArmPhysics) -> np.ndarray:
-    cmd = np.zeros((), COMMAND_DTYPE)
+    cmd = np.zeros((), CMD_DTYPE)
     cmd["cart_pos"] = frame12_from_pose(arm.tcp_pose())
     cmd["cart_stiffness"] = PRESS_STIFFNESS
     cmd["cart_damping"] = 0.7
@@ -95,7 +77,7 @@ def _controlled_steps_per_s(arm: ArmPhysics, steps: int, with_measurement: bool)
     """(steps per wall-clock second, steps per CPU second of this process)."""
     arm.reset()
     cmd = _press_command(arm)
-    msr = np.zeros((), MEASUREMENT_DTYPE)
+    msr = np.zeros((), MSR_DTYPE)
     start, start_cpu = time.perf_counter(), time.process_time()
     for _ in range(steps):
         arm.step(cmd, CART_IMP)
@@ -112,7 +94,7 @@ def _teaching_step_us(arm: ArmPhysics, steps: int) -> float:
     cmd = _press_command(arm)
     cmd["cart_stiffness"] = 0.0
     cmd["add_tcp_ft"] = 0.0
-    msr = np.zeros((), MEASUREMENT_DTYPE)
+    msr = np.zeros((), MSR_DTYPE)
     zero = np.zeros(3)
     start = time.process_time()
     for i in range(steps):
@@ -130,7 +112,7 @@ def _fill_measurement_us(arm: ArmPhysics, calls: int) -> float:
     for _ in range(PRESS_SETTLE_STEPS):
         arm.step(cmd, CART_IMP)
     _check_pressing(arm.contact_normal_force_n())
-    msr = np.zeros((), MEASUREMENT_DTYPE)
+    msr = np.zeros((), MSR_DTYPE)
     start = time.process_time()
     for _ in range(calls):
         arm.fill_measurement(msr)

@@ -8,36 +8,13 @@ import numpy as np
 import pytest
 
 from sim.arm_physics import CART_IMP, JNT_IMP, POSITION, ArmPhysics, ArmPhysicsError
+from drivers.fri.codec import CMD_DTYPE, MSR_DTYPE
 from sim.kinematics import frame12_from_pose
 
 G_WORLD = np.array([0.0, 0.0, -9.81])
 HOME_Q = np.array([0.0, -0.875278, 0.0, 1.593935, 0.0, -0.67238, 0.0])
 
 # The fields ArmPhysics reads, as float32 like the FRI command datagram.
-COMMAND_DTYPE = np.dtype(
-    [
-        ("jnt_pos", "<f4", (7,)),
-        ("cart_pos", "<f4", (12,)),
-        ("add_jnt_trq", "<f4", (7,)),
-        ("add_tcp_ft", "<f4", (6,)),
-        ("jnt_stiffness", "<f4", (7,)),
-        ("jnt_damping", "<f4", (7,)),
-        ("cart_stiffness", "<f4", (6,)),
-        ("cart_damping", "<f4", (6,)),
-    ]
-)
-MEASUREMENT_DTYPE = np.dtype(
-    [
-        ("msr_jnt_pos", "<f4", (7,)),
-        ("msr_cart_pos", "<f4", (12,)),
-        ("msr_jnt_trq", "<f4", (7,)),
-        ("est_ext_jnt_trq", "<f4", (7,)),
-        ("est_ext_tcp_ft", "<f4", (6,)),
-        ("jacobian", "<f4", (42,)),
-        ("mass_matrix", "<f4", (49,)),
-        ("gravity", "<f4", (7,)),
-    ]
-)
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +28,7 @@ def _fresh(arm):
 
 
 def cart_command(pose: np.ndarray, stiffness=(4000, 4000, 4000, 300, 300, 300), force=(0, 0, 0, 0, 0, 0)):
-    cmd = np.zeros((), COMMAND_DTYPE)
+    cmd = np.zeros((), CMD_DTYPE)
     cmd["cart_pos"] = frame12_from_pose(pose)
     cmd["cart_stiffness"] = stiffness
     cmd["cart_damping"] = 0.7
@@ -60,7 +37,7 @@ def cart_command(pose: np.ndarray, stiffness=(4000, 4000, 4000, 300, 300, 300), 
 
 
 def joint_command(q, stiffness=500.0, damping=0.7):
-    cmd = np.zeros((), COMMAND_DTYPE)
+    cmd = np.zeros((), CMD_DTYPE)
     cmd["jnt_pos"] = q
     cmd["jnt_stiffness"] = stiffness
     cmd["jnt_damping"] = damping
@@ -153,7 +130,7 @@ def test_pressing_with_20_n_along_task_minus_z_gives_20_n_on_the_board(arm):
     assert np.mean(forces) == pytest.approx(20.0, rel=0.10)
     assert np.ptp(forces) < 2.0
     assert arm.tcp_pose()[2, 3] == pytest.approx(board_top_z(arm), abs=2e-3)  # sole on the board
-    msr = np.zeros((), MEASUREMENT_DTYPE)
+    msr = np.zeros((), MSR_DTYPE)
     arm.fill_measurement(msr)
     # The board pushes the robot back: +Fz in the task frame.
     assert msr["est_ext_tcp_ft"][2] == pytest.approx(20.0, rel=0.10)
@@ -179,11 +156,11 @@ def test_pushes_at_two_sites_add_and_clear_one_by_one(arm):
     arm.apply_external_wrench("knob", [0.0, 0.0, -10.0])
     arm.apply_external_wrench("handle", [0.0, 0.0, -10.0])
     arm.step(cmd, CART_IMP)
-    both = np.zeros((), MEASUREMENT_DTYPE)
+    both = np.zeros((), MSR_DTYPE)
     arm.fill_measurement(both)
     arm.clear_external_wrench("knob")
     arm.step(cmd, CART_IMP)
-    one = np.zeros((), MEASUREMENT_DTYPE)
+    one = np.zeros((), MSR_DTYPE)
     arm.fill_measurement(one)
     assert both["est_ext_tcp_ft"][2] == pytest.approx(-20.0, abs=0.05)
     assert one["est_ext_tcp_ft"][2] == pytest.approx(-10.0, abs=0.05)
@@ -195,7 +172,7 @@ def test_external_joint_torques_are_jacobian_transpose_of_the_push(arm):
     site = arm.model.site("knob").id
     jacp, jacr = np.zeros((3, 7)), np.zeros((3, 7))
     mujoco.mj_jacSite(arm.model, arm.data, jacp, jacr, site)
-    msr = np.zeros((), MEASUREMENT_DTYPE)
+    msr = np.zeros((), MSR_DTYPE)
     arm.fill_measurement(msr)
     np.testing.assert_allclose(msr["est_ext_jnt_trq"], jacp.T @ force + jacr.T @ torque, atol=1e-4)
 
@@ -204,7 +181,7 @@ def test_measurement_fields(arm):
     q = HOME_Q + np.array([0.1, 0.1, -0.1, 0.1, 0.1, 0.1, 0.1])  # plane in the air
     arm.reset(q)
     assert arm.data.ncon == 0
-    msr = np.zeros((), MEASUREMENT_DTYPE)
+    msr = np.zeros((), MSR_DTYPE)
     arm.fill_measurement(msr)
     np.testing.assert_allclose(msr["msr_jnt_pos"], q, atol=1e-6)
     np.testing.assert_allclose(msr["msr_cart_pos"], frame12_from_pose(arm.forward_kinematics(q)), atol=1e-6)
@@ -277,7 +254,7 @@ def test_forward_and_inverse_kinematics_leave_the_live_state_alone(arm):
 def test_commands_as_record_mapping_or_attributes_act_alike(kind):
     arm = ArmPhysics("bare")
     record = joint_command(HOME_Q + 0.05)
-    fields = {name: np.array(record[name]) for name in COMMAND_DTYPE.names}
+    fields = {name: np.array(record[name]) for name in CMD_DTYPE.names}
     cmd = {"record": record, "mapping": fields, "attributes": types.SimpleNamespace(**fields)}[kind]
     run(arm, cmd, JNT_IMP, 0.3)
     reference = ArmPhysics("bare")

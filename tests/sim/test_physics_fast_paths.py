@@ -12,22 +12,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from drivers.fri.codec import new_measurement
+from drivers.fri.codec import CMD_DTYPE, new_measurement
 from sim.arm_physics import CART_IMP, JNT_IMP, POSITION, ArmPhysics, ArmPhysicsError
 from sim.kinematics import frame12_from_pose
 
-COMMAND_DTYPE = np.dtype(
-    [
-        ("jnt_pos", "<f4", (7,)),
-        ("cart_pos", "<f4", (12,)),
-        ("add_jnt_trq", "<f4", (7,)),
-        ("add_tcp_ft", "<f4", (6,)),
-        ("jnt_stiffness", "<f4", (7,)),
-        ("jnt_damping", "<f4", (7,)),
-        ("cart_stiffness", "<f4", (6,)),
-        ("cart_damping", "<f4", (6,)),
-    ]
-)
 MEASURED = ("msr_jnt_pos", "msr_cart_pos", "msr_jnt_trq", "est_ext_jnt_trq", "est_ext_tcp_ft",
             "jacobian", "mass_matrix", "gravity")
 
@@ -43,7 +31,7 @@ def _fresh(arm):
 
 
 def press_command(arm: ArmPhysics) -> np.ndarray:
-    cmd = np.zeros((), COMMAND_DTYPE)
+    cmd = np.zeros((), CMD_DTYPE)
     cmd["cart_pos"] = frame12_from_pose(arm.tcp_pose())
     cmd["cart_stiffness"] = (4000, 4000, 0, 300, 300, 300)
     cmd["cart_damping"] = 0.7
@@ -71,7 +59,7 @@ def test_a_cartesian_record_whose_fields_change_acts_like_the_same_command_as_a_
                 cmd["cart_pos"] = frame12_from_pose(target)
             if i == 450:
                 cmd["add_tcp_ft"][2] = -30.0
-            step_cmd = cmd if kind == "record" else {name: np.array(cmd[name]) for name in COMMAND_DTYPE.names}
+            step_cmd = cmd if kind == "record" else {name: np.array(cmd[name]) for name in CMD_DTYPE.names}
             arm.step(step_cmd, CART_IMP)
     np.testing.assert_array_equal(arms["record"].q_rad, arms["mapping"].q_rad)
     np.testing.assert_array_equal(arms["record"].sensor_wrench(), arms["mapping"].sensor_wrench())
@@ -86,7 +74,7 @@ def test_switching_modes_with_one_record_uses_each_modes_fields(arm):
     for mode in (CART_IMP, JNT_IMP, CART_IMP, POSITION, CART_IMP):
         for _ in range(100):
             arm.step(cmd, mode)
-            reference.step({name: np.array(cmd[name]) for name in COMMAND_DTYPE.names}, mode)
+            reference.step({name: np.array(cmd[name]) for name in CMD_DTYPE.names}, mode)
     np.testing.assert_array_equal(arm.q_rad, reference.q_rad)
 
 
