@@ -74,6 +74,7 @@ _RX_BYTES = 4096  # larger datagrams arrive truncated and are dropped as wrong-s
 _CART_IMP_FLAGS = int(FLAGS_FOR_CONTROL[ControlMode.CART_IMP])
 _FLAGS_BY_CONTROL = [int(FLAGS_FOR_CONTROL.get(c, 0)) for c in ControlMode]
 _MOTION_MODES = (LinkMode.HOLD, LinkMode.TEACH, LinkMode.EXECUTE)
+_FORCE_STOP_MODES = (LinkMode.HOLD, LinkMode.EXECUTE)
 _COMPLIANT_STIFFNESS_N_M = 1.0  # below this a translation axis counts as free (force control)
 
 
@@ -409,7 +410,9 @@ class FriLink:
             self._ramp_from_mirror = True
             self._commanding = commanding
         mode = self.mode
-        if commanding and mode in _MOTION_MODES and force_beyond_stop(self._m_ext_ft, self.limits):
+        # Not in TEACH: there the external force is the person guiding a compliant
+        # arm that commands no force of its own.
+        if commanding and mode in _FORCE_STOP_MODES and force_beyond_stop(self._m_ext_ft, self.limits):
             self._enter(LinkMode.STOPPED)
             self.stats.count(Counter.ESTOPS)
             self._sticky_flags = SafetyFlag.FORCE_LIMIT_STOP

@@ -157,6 +157,15 @@ def test_measured_force_beyond_the_stop_limit_latches_stopped(bench):
     assert bench.link.stats.get(Counter.ESTOPS) == 1
 
 
+def test_a_person_guiding_in_teach_mode_does_not_latch_the_force_stop(bench):
+    _commanding(bench)
+    bench.link.set_mode(LinkMode.TEACH)
+    bench.krc.msr["est_ext_tcp_ft"] = [0, 250, 0, 0, 0, 0]  # the person's push on the handle
+    bench.run(3)
+    assert bench.link.mode == LinkMode.TEACH
+    assert bench.link.stats.get(Counter.ESTOPS) == 0
+
+
 def test_link_loss_is_reported_and_recovery_resumes_in_hold_at_the_new_pose(make_bench):
     bench = make_bench(limits=SafetyLimits(link_loss_timeout_s=0.03))
     _commanding(bench)
