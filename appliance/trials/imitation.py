@@ -171,7 +171,7 @@ def _low_pass(values: np.ndarray, t_s: np.ndarray, cutoff_hz: float) -> np.ndarr
 
 
 def demo_arrays_from_episode(episode, normal_force_sign: float = 1.0, contact_fraction: float = 0.05,
-                             margin_s: float = 0.1, cutoff_hz: float = 10.0) -> dict[str, np.ndarray]:
+                             margin_s: float = 0.03, cutoff_hz: float = 10.0) -> dict[str, np.ndarray]:
     """A recorded demonstration (recorder.reader.Episode) as demonstration arrays.
 
     Pose: the measured TCP pose. Normal force: the compensated F/T force along base z,
