@@ -170,30 +170,33 @@ def _low_pass(values: np.ndarray, t_s: np.ndarray, cutoff_hz: float) -> np.ndarr
     return filtfilt(b, a, values)
 
 
-def demo_arrays_from_episode(episode, normal_force_sign: float = 1.0, contact_fraction: float = 0.05,
+def demo_arrays_from_episode(episode, normal_force_sign: float = 1.0, contact_height_m: float = 0.002,
                              margin_s: float = 0.03, cutoff_hz: float = 10.0) -> dict[str, np.ndarray]:
     """A recorded demonstration (recorder.reader.Episode) as demonstration arrays.
 
     Pose: the measured TCP pose. Normal force: the compensated F/T force along base z,
     ``normal_force_sign * fz`` clipped at 0. The sensor reports the load the tool exerts
     on it (calibration/tool_load.py), so the board pushing the plane up reads as +z in a
-    z-up base: sign +1; pass -1 for a setup whose base z points down.
+    z-up base: sign +1; pass -1 for a setup whose base z points down. The force is
+    low-pass filtered (zero-phase, ``cutoff_hz``) first: contact chatter and sensor
+    noise are not part of the skill, and the DMP fit differentiates.
 
-    The force is low-pass filtered (zero-phase, ``cutoff_hz``) first: contact chatter
-    and sensor noise are not part of the skill, and the DMP fit differentiates.
-    Only the stroke is imitated: the recording is cut to where the normal force
-    exceeds ``contact_fraction`` of its peak, plus ``margin_s`` either side (carrying
-    the plane to the board and lifting it off are the operator's, not the skill).
+    Only the stroke is imitated: the samples where the sole is within
+    ``contact_height_m`` of its lowest height (on the board; the board is level),
+    plus ``margin_s`` either side. Carrying the plane to the board and lifting it
+    off are the operator's, not the skill; a force threshold would be fooled by
+    the tool's inertia while it is carried.
     """
     t = np.asarray(episode.krc_t_s, dtype=float)  # the robot's clock (in lockstep the host's runs otherwise)
     force = np.clip(_low_pass(normal_force_sign * np.asarray(episode.wrench_ft_base)[:, 2], t, cutoff_hz), 0.0, None)
+    height = np.asarray(episode.position_m, dtype=float)[:, 2]
     keep = slice(None)
-    if force.size and force.max() > 0.0:
-        touching = np.flatnonzero(force > contact_fraction * force.max())
-        first = int(np.searchsorted(t, t[touching[0]] - margin_s))
-        last = int(np.searchsorted(t, t[touching[-1]] + margin_s, side="right"))
+    if len(height):
+        on_board = np.flatnonzero(height <= height.min() + contact_height_m)
+        first = int(np.searchsorted(t, t[on_board[0]] - margin_s))
+        last = int(np.searchsorted(t, t[on_board[-1]] + margin_s, side="right"))
         keep = slice(first, last)
-    if len(t[keep]) < 3:
-        raise DemonstrationError("the demonstration has no stroke: the normal force never rose above zero")
+    if len(t[keep]) < 3 or not force[keep].max(initial=0.0) > 0.0:
+        raise DemonstrationError("the demonstration has no stroke: the plane never pressed on the board")
     return {"t_s": t[keep] - t[keep][0], "position_m": np.asarray(episode.position_m, dtype=float)[keep],
             "quaternion_wxyz": xyzw_to_wxyz(episode.quaternion_xyzw)[keep], "normal_force_n": force[keep]}
