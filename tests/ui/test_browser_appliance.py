@@ -19,10 +19,18 @@ from ui.improve_protocol import supports_improvement  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def appliance(tmp_path_factory):
+def robot(tmp_path_factory):
     app = start_appliance(tmp_path_factory.mktemp("appliance"))
     yield app
     app.stop()
+
+
+@pytest.fixture
+def appliance(robot):
+    """The shared appliance, its e-stop cleared: each scenario starts from a held robot."""
+    if robot.link_status().mode == "stopped":
+        robot.reset()
+    return robot
 
 
 def test_login_with_token_and_refusal_without(appliance, panel_factory, browser_context_factory, tmp_path):
@@ -30,6 +38,7 @@ def test_login_with_token_and_refusal_without(appliance, panel_factory, browser_
     scenarios.login_gate(browser_context_factory, panel.url, (tmp_path / TOKEN_FILE).read_text().strip())
 
 
+@pytest.mark.slow  # a real-time demonstration: minutes on a loaded 2-core machine
 def test_scripted_demonstration_is_recorded(appliance, panel_factory, browser_context_factory):
     panel = panel_factory(appliance)
     scenarios.scripted_demo_is_recorded(browser_context_factory, panel.url, appliance, ARTIFACTS, "appliance")
@@ -48,6 +57,7 @@ def test_second_client_without_control_cannot_start_motion(appliance, panel_fact
     scenarios.second_client_cannot_start_motion(browser_context_factory, panel.url, appliance, lambda: 0)
 
 
+@pytest.mark.slow  # timing of a real-time robot and a browser on a shared 2-core machine
 def test_closing_the_controlling_client_in_teach_holds_the_robot(appliance, panel_factory, browser_context_factory):
     appliance.set_mode("hold")
     panel = panel_factory(appliance)
