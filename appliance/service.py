@@ -171,7 +171,8 @@ class Appliance:
             raise UserError("this appliance runs a real robot: there is no emulator to control")
         from sim.control import EmulatorControl
 
-        return EmulatorControl(*self.emulator.control_address)
+        # A busy host can keep the emulator's loop from the channel for a while.
+        return EmulatorControl(*self.emulator.control_address, timeout_s=5.0)
 
     # --- robot -------------------------------------------------------------
     def set_mode(self, mode: str) -> None:

@@ -42,6 +42,7 @@ from drivers.fri.process import LinkCommandError
 from drivers.fri.safety import TrajectoryRejected
 from drivers.fri.trajectory import DEFAULT_DAMPING, DEFAULT_STIFFNESS, from_samples, point_to_point
 from drivers.types import LinkMode
+from sim.control import EmulatorControlError
 from sim.planing import preset
 from sim.planing_emulation import PlaningControl
 
@@ -133,6 +134,13 @@ class EmulatorStrokeRunner(StrokeRunner):
     # --- the stroke -------------------------------------------------------------------
 
     def run_stroke(self, policy_rollout: dict[str, np.ndarray]) -> StrokeOutcome:
+        try:
+            return self._run_stroke(policy_rollout)
+        except EmulatorControlError as exc:
+            raise EmulatorRunnerError(f"lost contact with the emulator ({exc}); the session is stored: "
+                                      "run the same command to resume") from None
+
+    def _run_stroke(self, policy_rollout: dict[str, np.ndarray]) -> StrokeOutcome:
         arrays = validated_rollout(policy_rollout)
         if arrays["normal_force_n"].max() > MAX_COMMANDED_FORCE_N:
             raise StrokeRunnerError(f"policy commands {arrays['normal_force_n'].max():.0f} N normal force, above "
