@@ -81,7 +81,8 @@ def _run_on_robot(args: argparse.Namespace, settings: SessionSettings, data_dir,
         app.set_mode("hold")
         app.wait_connected()
         app.tare()
-        existing = None if args.new else find_unfinished_session(app.store, args.board, args.demo, settings)
+        existing = None if args.new else find_unfinished_session(app.store, args.board, args.demo, settings,
+                                                                 any_demo=args.demo is None)
         if existing is None and args.demo is None:
             print("recording a demonstration with the scripted demonstrator ...", file=sys.stderr)
             info = app.run_scripted_demonstrator(args.board, seed=args.seed,
@@ -89,7 +90,9 @@ def _run_on_robot(args: argparse.Namespace, settings: SessionSettings, data_dir,
             args.demo = info.episode_id
             print(f"demonstration: episode {info.episode_id}, {info.duration_s:.1f} s, peak {info.peak_force_n:.1f} N",
                   file=sys.stderr)
-        session = _open_session(app.store, args, settings)
+        session = PlaningSession.resume(app.store, existing) if existing is not None else _open_session(app.store, args, settings)
+        if existing is not None:
+            print(f"resuming session {existing} (board {session.board})", file=sys.stderr)
         state_path = data_dir / "trials" / f"session-{session.session_id}" / "emulated_board.npz"
         runner = EmulatorStrokeRunner(app, session.board, seed=args.seed, state_path=str(state_path))
         return run_session(session, runner, source, progress=_show_progress)

@@ -102,6 +102,23 @@ def stroke_points(rollout: dict[str, np.ndarray], stiffness=STROKE_STIFFNESS, da
                         tcp_ft, stiffness, damping)
 
 
+def slowed_to_limit(points: np.ndarray, max_speed_m_s: float, margin: float = 0.95) -> np.ndarray:
+    """``points`` with time stretched so their peak speed stays within ``margin``
+    of the limit (a demonstration as brisk as the limit allows would otherwise
+    be refused for a DMP overshoot of a fraction of a percent)."""
+    pos = points["cart_pos"].reshape(-1, 3, 4)[:, :, 3]
+    dt = np.diff(points["t_s"])
+    if len(dt) == 0:
+        return points
+    peak = float((np.linalg.norm(np.diff(pos, axis=0), axis=1) / dt).max())
+    allowed = margin * max_speed_m_s
+    if peak <= allowed:
+        return points
+    slowed = points.copy()
+    slowed["t_s"] *= peak / allowed
+    return slowed
+
+
 class EmulatorStrokeRunner(StrokeRunner):
     """Strokes on the emulated robot through ``app`` (appliance.service.Appliance with the emulator).
 
@@ -145,7 +162,7 @@ class EmulatorStrokeRunner(StrokeRunner):
         if arrays["normal_force_n"].max() > MAX_COMMANDED_FORCE_N:
             raise StrokeRunnerError(f"policy commands {arrays['normal_force_n'].max():.0f} N normal force, above "
                                     f"the {MAX_COMMANDED_FORCE_N:.0f} N limit of a planing stroke")
-        points = stroke_points(arrays, self.stiffness)
+        points = slowed_to_limit(stroke_points(arrays, self.stiffness), self.app.client.limits.max_speed_m_s)
         started = time.monotonic()
         self._ensure_holding()
         options = {}

@@ -488,12 +488,16 @@ def _session_policies(store: SessionStore, session_id: int) -> list[dict]:
 
 
 def find_unfinished_session(store: SessionStore, board: str, demo_episode_id: int | None,
-                            settings: SessionSettings) -> int | None:
-    """The newest unfinished session with this board, demonstration and settings, if any."""
+                            settings: SessionSettings, any_demo: bool = False) -> int | None:
+    """The newest unfinished session with this board, demonstration and settings, if any
+    (``any_demo``: whichever demonstration it imitates)."""
     wanted = {"kind": SESSION_KIND, "board": _board_name(board), "demo_episode_id": demo_episode_id,
               "settings": settings.to_dict()}
     for row in reversed(store.list_sessions()):
-        if row["ended_at"] is None and json.loads(row["config_json"]) == wanted:
+        config = json.loads(row["config_json"])
+        if any_demo:
+            config = {**config, "demo_episode_id": demo_episode_id}
+        if row["ended_at"] is None and config == wanted:
             return row["id"]
     return None
 
