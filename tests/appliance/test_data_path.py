@@ -10,27 +10,12 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from appliance.config import Config
 from appliance.service import Appliance
 from recorder.reader import load_episode
 
 
-def _free_ports_toml(directory):
-    """An appliance.toml with every port free (nothing collides with another appliance)."""
-    path = directory / "appliance.toml"
-    path.write_text("[robot]\nlisten_port = 0\n[emulator]\ncontrol_port = 0\n[panel]\nport = 0\n")
-    return path
-
-
-def _config() -> Config:
-    cfg = Config()
-    cfg.robot.listen_port = 0
-    cfg.emulator.control_port = 0
-    return cfg
-
-
-def test_30_s_of_emulated_teaching_at_1_khz_every_cycle_every_channel(tmp_path):
-    with Appliance(_config(), tmp_path, lockstep=True) as app:
+def test_30_s_of_emulated_teaching_at_1_khz_every_cycle_every_channel(tmp_path, free_ports_config):
+    with Appliance(free_ports_config, tmp_path, lockstep=True) as app:
         app.set_mode("hold")
         app.wait_connected(30)
         app.tare()
@@ -69,9 +54,9 @@ def test_30_s_of_emulated_teaching_at_1_khz_every_cycle_every_channel(tmp_path):
     assert expected <= topics
 
 
-def test_kill_9_mid_recording_loses_at_most_0_2_s(tmp_path):
+def test_kill_9_mid_recording_loses_at_most_0_2_s(tmp_path, free_ports_config, free_ports_toml):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "appliance", "--config", str(_free_ports_toml(tmp_path)), "--data-dir", str(tmp_path), "record", "--duration", "60"],
+        [sys.executable, "-m", "appliance", "--config", str(free_ports_toml), "--data-dir", str(tmp_path), "record", "--duration", "60"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     recordings = tmp_path / "recordings"
@@ -85,7 +70,7 @@ def test_kill_9_mid_recording_loses_at_most_0_2_s(tmp_path):
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(10)
     time.sleep(1.0)  # its link and emulator children end with it (PR_SET_PDEATHSIG)
-    with Appliance(_config(), tmp_path, lockstep=True) as app:
+    with Appliance(free_ports_config, tmp_path, lockstep=True) as app:
         assert len(app.recovered) == 1
         rows = app.store.list_episodes()
     assert rows[0].status == "recovered"

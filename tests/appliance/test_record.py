@@ -6,29 +6,14 @@ import time
 import numpy as np
 import pytest
 
-from appliance.config import Config
 from appliance.errors import UserError
 from appliance.service import Appliance
 from recorder.reader import load_episode
 
 
-def _free_ports_toml(directory):
-    """An appliance.toml with every port free (nothing collides with another appliance)."""
-    path = directory / "appliance.toml"
-    path.write_text("[robot]\nlisten_port = 0\n[emulator]\ncontrol_port = 0\n[panel]\nport = 0\n")
-    return path
-
-
-def _config() -> Config:
-    cfg = Config()
-    cfg.robot.listen_port = 0
-    cfg.emulator.control_port = 0
-    return cfg
-
-
 @pytest.fixture(scope="module")
-def app(tmp_path_factory):
-    with Appliance(_config(), tmp_path_factory.mktemp("data"), lockstep=True) as a:
+def app(tmp_path_factory, free_ports_config):
+    with Appliance(free_ports_config, tmp_path_factory.mktemp("data"), lockstep=True) as a:
         a.set_mode("hold")
         a.wait_connected(30)
         yield a
@@ -65,9 +50,9 @@ def test_recording_twice_is_refused(app):
         app.stop_recording()
 
 
-def test_record_command_prints_the_episode_path(tmp_path):
+def test_record_command_prints_the_episode_path(tmp_path, free_ports_toml):
     proc = subprocess.run(
-        [sys.executable, "-m", "appliance", "--config", str(_free_ports_toml(tmp_path)), "--data-dir", str(tmp_path), "record", "--duration", "1"],
+        [sys.executable, "-m", "appliance", "--config", str(free_ports_toml), "--data-dir", str(tmp_path), "record", "--duration", "1"],
         capture_output=True, text=True, timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
@@ -77,9 +62,9 @@ def test_record_command_prints_the_episode_path(tmp_path):
     assert 0.7 < ep.t_s[-1] - ep.t_s[0] < 3.0
 
 
-def test_record_without_duration_is_a_one_line_error(tmp_path):
+def test_record_without_duration_is_a_one_line_error(tmp_path, free_ports_toml):
     proc = subprocess.run(
-        [sys.executable, "-m", "appliance", "--config", str(_free_ports_toml(tmp_path)), "--data-dir", str(tmp_path), "record"],
+        [sys.executable, "-m", "appliance", "--config", str(free_ports_toml), "--data-dir", str(tmp_path), "record"],
         capture_output=True, text=True, timeout=60,
     )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr and "--duration" in proc.stderr
