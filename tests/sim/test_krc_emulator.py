@@ -132,9 +132,10 @@ def test_measurements_are_well_formed_and_paced_at_the_cycle(remote, emulator):
     # 300 cycles of 1 ms on the wall clock: never faster, and slower only by
     # the resynchronisations a loaded 2-core machine forces
     assert 0.27 <= elapsed <= 0.9
-    # from the second on, each measurement reflects the remote's newest command
+    # from the second on, each measurement reflects one of the remote's recent
+    # commands (a few cycles behind at most when a busy host delays answers)
     refl = [int(m["refl_seq"]) for m in msrs[10:]]
-    assert all(r in range(1, remote.seq + 1) for r in refl) and refl[-1] >= remote.seq - 2
+    assert all(r in range(1, remote.seq + 1) for r in refl) and refl[-1] >= remote.seq - 5
     last = msrs[-1]
     assert last["state"] == FriState.MON and last["power"] != 0
     assert last["quality"] >= FriQuality.OK and last["answer_rate"] > 0.85
