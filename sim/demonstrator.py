@@ -374,7 +374,9 @@ class ScriptedDemonstrator:
                                segment=segment, press_programme=programme)
             contact_peak = max(contact_peak, float(state["contact_normal_force_n"]))
             report("stroke", max(u, 0.0))
-        t_end = self._now()
+        # The hand ran the stroke's programme on the simulated clock; the planner may
+        # only notice its end an update later (a busy host, a fast lockstep).
+        t_end = t0 + duration
 
         end = self._tcp()
         self._move(LIFT_HEIGHT_M * up, end, carry, level, up, report, "lift", duration_s=LIFT_S)
