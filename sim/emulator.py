@@ -409,6 +409,7 @@ class Emulator:
 
     def _run_lockstep(self, stop: Callable[[], bool]) -> None:
         krc, timeout, spin = self.krc, self.config.lockstep_timeout_s, self.config.lockstep_spin_s
+        control = self.control
         wire = self._advance()
         n = 0
         timed_out = False
@@ -420,6 +421,10 @@ class Emulator:
             self._wall_minus_perf_s = time.time() - perf_counter()
             self._spin_for_answer(now + spin)
             self._service_until(now + timeout, until_answered=True)
+            if control is not None:
+                # A prompt answer returns before select() sees the control socket:
+                # poll it every cycle (one non-blocking recvfrom) so requests never wait.
+                control.poll(self._handle_control)
             timed_out = not krc.current_answered
             if timed_out:
                 self.lockstep_timeouts += 1
