@@ -16,6 +16,11 @@ state are measured:
     BENCH emulator_send_jitter_p99_us     measurement send time - its tick
     BENCH emulator_physics_realtime_factor  ArmPhysics under the Cartesian impedance
                                           law, headless (no sockets), simulated s per wall s
+    BENCH host_timer_late_over_1ms        the baseline: a trivial 1 kHz SCHED_FIFO timer loop
+                                          run beside the link in the same window (one priority
+                                          below it) counts its wake-ups more than 1 ms late;
+                                          what it sees, no link can avoid on this host
+    BENCH host_steal_ms                   CPU time the hypervisor took from this VM meanwhile
 
 plus link cycles, dropped datagrams, lost measurements, whether SCHED_FIFO
 was granted and the quality the emulated KRC graded. The machine load
@@ -25,6 +30,7 @@ explains most of the tail.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import socket
 import sys
@@ -62,6 +68,36 @@ def _free_udp_port() -> int:
         return sock.getsockname()[1]
 
 
+def _timer_baseline(seconds: float, rt_priority: int | None, out) -> None:
+    """Wake every 1 ms for ``seconds`` (SCHED_FIFO where permitted); send back the lateness of each wake-up (s)."""
+    if rt_priority:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
+        except OSError:
+            pass
+    period = 0.001
+    count = int(seconds / period)
+    late = np.empty(count)
+    tick = time.monotonic() + period
+    for i in range(count):
+        delay = tick - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        late[i] = time.monotonic() - tick
+        tick += period
+    out.send(late)
+
+
+def _steal_ticks() -> int:
+    """The host's steal time so far (USER_HZ ticks, /proc/stat), 0 where not reported."""
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()
+        return int(fields[8]) if len(fields) > 8 else 0
+    except (OSError, ValueError):
+        return 0
+
+
 def run_link_against_emulator(seconds: float, mode: LinkMode, rt_priority: int | None) -> dict:
     """Steady-state numbers of ``seconds`` at 1 kHz real time."""
     port = _free_udp_port()
@@ -85,6 +121,11 @@ def run_link_against_emulator(seconds: float, mode: LinkMode, rt_priority: int |
                 client.reset_stats()
                 emu_before = control.stats()
                 start = client.status()
+                steal_before = _steal_ticks()
+                receive, send = multiprocessing.get_context("spawn").Pipe(duplex=False)
+                baseline = multiprocessing.get_context("spawn").Process(
+                    target=_timer_baseline, args=(seconds, (rt_priority or 0) - 1 or None, send), daemon=True)
+                baseline.start()
                 t0 = time.monotonic()
                 ft_valid = cycles_seen = 0
                 quality = np.zeros(4, dtype=np.int64)
@@ -96,6 +137,9 @@ def run_link_against_emulator(seconds: float, mode: LinkMode, rt_priority: int |
                     quality += np.bincount(chunk["quality"], minlength=4)[:4]
                 elapsed = time.monotonic() - t0
                 end = client.status()
+                steal_ticks = _steal_ticks() - steal_before
+                baseline_late = receive.recv() if receive.poll(30.0) else np.zeros(0)
+                baseline.join(5.0)
                 emu_after = control.stats()
                 lost_samples = reader.lost
         finally:
@@ -112,6 +156,8 @@ def run_link_against_emulator(seconds: float, mode: LinkMode, rt_priority: int |
         "sample_quality": quality,
         "emu_before": emu_before,
         "emu_after": emu_after,
+        "baseline_late_s": baseline_late,
+        "steal_ms": steal_ticks * 1000.0 / os.sysconf("SC_CLK_TCK"),
     }
 
 
@@ -182,6 +228,14 @@ def main() -> int:
     print(f"BENCH emulator_send_jitter_p999_us {jitter['p999_us']:.1f} us")
     print(f"BENCH emulator_overruns {after['overruns'] - before['overruns']} cycles")
     print(f"BENCH emulator_graded_misses {after['link']['miss_counter'] - before['link']['miss_counter']} count")
+
+    late = r["baseline_late_s"]
+    if late.size:
+        print(f"BENCH host_timer_late_over_1ms {int(np.count_nonzero(late > 0.001))} count "
+              f"(link misses {s['deadline_misses']} in the same window)")
+        print(f"BENCH host_timer_late_p999_us {np.percentile(late, 99.9) * 1e6:.0f} us")
+        print(f"BENCH host_timer_late_max_us {late.max() * 1e6:.0f} us")
+    print(f"BENCH host_steal_ms {r['steal_ms']:.0f} ms")
 
     factor = physics_realtime_factor(args.physics_seconds)
     print(_load_note("after the physics run"))
