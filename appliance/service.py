@@ -406,8 +406,11 @@ class Appliance:
         force = np.asarray(force_n, dtype=float)
         if np.linalg.norm(force) < 1e-6:
             control.clear_push()
-        else:
-            control.push("handle", force.tolist(), [0.0, 0.0, 0.0])
+            return
+        if self.client.status().mode != LinkMode.TEACH:
+            control.clear_push()
+            raise UserError("the hand pushes the arm in teach mode only: switch to Teach first")
+        control.push("handle", force.tolist(), [0.0, 0.0, 0.0])
 
     def run_scripted_demonstrator(
         self, board: str, progress: Progress | None = None, *, seed: int = 0, name: str = ""

@@ -68,7 +68,7 @@ def build_datasets_tab(ctx: ClientContext, tab) -> None:
         if state["path"] is None:
             raise UserError("export first")
         name, content = archive_bytes(state["path"])
-        ctx.client.send_file_download(name, content)
+        ctx.client.send_file_download(name, content, save_immediately=True)
 
     refresh.on_click(ctx.guard(refresh_choices))
     ctx.needs_control(export).on_click(ctx.controlled(run_export, "Export failed"))

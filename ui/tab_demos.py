@@ -80,7 +80,7 @@ class HandDrag:
         )
         self.dragging = False
         self._anchor = np.zeros(3)
-        self._refused = False
+        self._refusal: UserError | None = None
         # Sync callbacks run on a thread pool and may arrive out of order: the
         # lock plus the dragging flag keep a late "update" from pushing after "end".
         self._lock = threading.Lock()
@@ -89,27 +89,34 @@ class HandDrag:
 
     def _follow(self, arm: ModelScene) -> None:
         if self.gizmo.visible and not self.dragging:
-            self.gizmo.position = arm.site_pose("handle")[0]
+            handle = arm.site_pose("handle")[0]
+            self.gizmo.position = handle
+            self._anchor = np.array(handle, dtype=float)
 
     def _event(self, event) -> None:
         with self._lock:
             if event.phase == "start":
-                self.dragging, self._refused = True, False
-                self._anchor = np.asarray(self.gizmo.position, dtype=float).copy()
+                # The anchor is where _follow last put the gizmo: this callback may run
+                # after the first move has already changed gizmo.position.
+                self.dragging, self._refusal = True, None
             elif event.phase == "end":
                 self.dragging = False
-                self._push(np.zeros(3), quiet=True)
+                self._push(np.zeros(3))
+                if self._refusal is not None:
+                    # Viser drops notifications sent while a gizmo is dragged: tell now.
+                    self.ctx.notify_error("Hand", self._refusal)
             elif self.dragging:
-                self._push(hand_force(np.asarray(self.gizmo.position, dtype=float) - self._anchor), quiet=False)
+                self._push(hand_force(np.asarray(self.gizmo.position, dtype=float) - self._anchor))
 
-    def _push(self, force: np.ndarray, quiet: bool) -> None:
+    def _push(self, force: np.ndarray) -> None:
         try:
             self.ctx.arbiter.require(self.ctx.client_id)
+            if np.any(force) and self.ctx.api.link_status().mode != "teach":
+                raise UserError("the hand pushes the arm in teach mode only: switch to Teach first")
             self.ctx.api.push_hand(force)
         except UserError as exc:
-            if not (quiet or self._refused):
-                self._refused = True
-                self.ctx.notify_error("Hand", exc)
+            if self._refusal is None and np.any(force):
+                self._refusal = exc
 
 
 def build_demos_tab(ctx: ClientContext, tab, view: LiveView) -> None:

@@ -68,3 +68,23 @@ def test_record_without_duration_is_a_one_line_error(tmp_path, free_ports_toml):
         capture_output=True, text=True, timeout=60,
     )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr and "--duration" in proc.stderr
+
+
+def test_the_panel_hand_pushes_in_teach_mode_only(app):
+    control = app.emulator_control()
+    app.set_mode("hold")
+    held = np.asarray(control.truth()["tcp_pose"])[:3, 3]
+    with pytest.raises(UserError, match="teach mode only"):
+        app.push_hand([0.0, 40.0, 0.0])
+    time.sleep(0.3)
+    assert np.linalg.norm(np.asarray(control.truth()["tcp_pose"])[:3, 3] - held) < 0.001  # nothing pushed it
+    app.set_mode("teach")
+    try:
+        start = np.asarray(control.truth()["tcp_pose"])[:3, 3]
+        app.push_hand([0.0, 15.0, 0.0])
+        time.sleep(0.5)
+        app.push_hand([0.0, 0.0, 0.0])
+        moved = np.asarray(control.truth()["tcp_pose"])[:3, 3] - start
+        assert moved[1] > 0.005
+    finally:
+        app.set_mode("hold")
