@@ -1,14 +1,27 @@
-"""Panel responsiveness while the link runs at 1 kHz (real Appliance on the emulator).
+"""Panel responsiveness while the link runs at 1 kHz and the recorder writes (real Appliance on the emulator).
 
 Measures, in headless Chromium, the time from a button click to its visible
 answer (the confirmation modal in the DOM, timed inside the page), the live
-scene's update rate, and the link's deadline misses during the clicks
-against an idle window of the same length without browser activity
-(baseline). Prints BENCH lines. Falls back to nothing: it needs the real
-appliance and /usr/bin/chromium.
+scene's update rate, and the link's deadline misses during the clicks (a
+demonstration is being recorded meanwhile) against an idle window of the
+same length without browser activity (baseline). Two placements in one run:
+
+* shared: browser, appliance, emulator and link on every core, as when the
+  browser runs on the appliance PC itself (here: software WebGL);
+* niced: the same, with the browser at nice 10, so the appliance's
+  processes come first (a kiosk browser on the appliance PC, set up so);
+* split (machines with 2+ cores): the browser and its driver on the last
+  core, the appliance (panel server, recorder, emulator, link) on the rest,
+  as when the operator's browser runs on another machine.
+
+Prints BENCH lines per placement. Needs the real appliance and /usr/bin/chromium.
+
+    .venv/bin/python bench/bench_panel.py [--clicks 20] [--placement shared niced split]
 """
 from __future__ import annotations
 
+import argparse
+import os
 import sys
 import tempfile
 import time
@@ -26,44 +39,76 @@ from scenarios import button_latencies_ms  # noqa: E402
 
 from ui.panel import Panel  # noqa: E402
 
-CLICKS = 20
-
-
-def main() -> int:
+def measure(placement: str, clicks: int) -> dict:
+    """One appliance + one browser, placed as ``placement`` says; the figures of the click window and the idle one."""
     from playwright.sync_api import sync_playwright
 
+    cores = sorted(os.sched_getaffinity(0))
+    split = placement == "split"
+    if split:
+        os.sched_setaffinity(0, cores[-1:])  # the Playwright driver and Chromium inherit this
     data_dir = Path(tempfile.mkdtemp(prefix="bench-panel-"))
-    app = start_appliance(data_dir)
-    panel = Panel(app, port=0, data_dir=data_dir, print_fn=lambda *_a: None).start()
-    try:
-        with sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+    with sync_playwright() as pw:
+        if split:
+            os.sched_setaffinity(0, cores[:-1])  # the appliance's processes and threads inherit this
+        app = start_appliance(data_dir)
+        panel = Panel(app, port=0, data_dir=data_dir, print_fn=lambda *_a: None).start()
+        try:
+            executable = CHROMIUM
+            if placement == "niced":
+                executable = data_dir / "chromium-niced"
+                executable.write_text(f'#!/bin/sh\nexec nice -n 10 {CHROMIUM} "$@"\n')
+                executable.chmod(0o755)
+            browser = pw.chromium.launch(executable_path=str(executable), args=CHROMIUM_ARGS, headless=True)
             page = open_panel(browser.new_context(viewport={"width": 1400, "height": 900}), panel.url)
-            print("bench_panel: panel loaded", file=sys.stderr, flush=True)
             take_control(page)
-            print("bench_panel: control taken, clicking", file=sys.stderr, flush=True)
+            print(f"bench_panel [{placement}]: control taken, recording and clicking", file=sys.stderr, flush=True)
+            app.start_recording("bench panel", "planing", "A")
             time.sleep(2.0)
             s0, u0, t0 = app.link_status(), panel.updater.scene_updates, time.monotonic()
-            latencies = button_latencies_ms(page, CLICKS)
+            latencies = button_latencies_ms(page, clicks)
             s1, u1, t1 = app.link_status(), panel.updater.scene_updates, time.monotonic()
             page.close()
             browser.close()
-        time.sleep(1.0)
-        b0 = app.link_status()
-        time.sleep(t1 - t0)
-        b1 = app.link_status()
-    finally:
-        panel.stop()
-        app.stop()
-    rate = (s1.cycles - s0.cycles) / (t1 - t0)
-    print(f"BENCH panel_button_latency_p50 {np.percentile(latencies, 50):.1f} ms")
-    print(f"BENCH panel_button_latency_p99 {np.percentile(latencies, 99):.1f} ms")
-    print(f"BENCH panel_button_latency_max {latencies.max():.1f} ms")
-    print(f"BENCH panel_scene_update_rate {(u1 - u0) / (t1 - t0):.1f} Hz")
-    print(f"BENCH panel_link_cycle_rate {rate:.0f} Hz")
-    print(f"BENCH panel_link_deadline_misses_during_clicks {s1.deadline_misses - s0.deadline_misses} count")
-    print(f"BENCH panel_link_deadline_misses_idle_baseline {b1.deadline_misses - b0.deadline_misses} count")
-    print(f"BENCH panel_measure_window {t1 - t0:.1f} s")
+            time.sleep(1.0)
+            b0 = app.link_status()
+            time.sleep(t1 - t0)
+            b1 = app.link_status()
+            info = app.stop_recording()
+        finally:
+            panel.stop()
+            app.stop()
+            os.sched_setaffinity(0, cores)
+    return {
+        "latencies": latencies,
+        "scene_hz": (u1 - u0) / (t1 - t0),
+        "link_hz": (s1.cycles - s0.cycles) / (t1 - t0),
+        "misses_clicks": s1.deadline_misses - s0.deadline_misses,
+        "misses_idle": b1.deadline_misses - b0.deadline_misses,
+        "window_s": t1 - t0,
+        "recorded_s": info.duration_s,
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--clicks", type=int, default=20)
+    parser.add_argument("--placement", nargs="+", choices=("shared", "niced", "split"),
+                        default=["shared", "niced", "split"])
+    args = parser.parse_args()
+    placements = [p for p in args.placement if p == "shared" or len(os.sched_getaffinity(0)) >= 2]
+    print(f"# {len(os.sched_getaffinity(0))} cores; load average {os.getloadavg()[0]:.2f}")
+    for placement in placements:
+        r = measure(placement, args.clicks)
+        lat = r["latencies"]
+        print(f"BENCH panel_{placement}_button_latency_p50 {np.percentile(lat, 50):.1f} ms")
+        print(f"BENCH panel_{placement}_button_latency_p99 {np.percentile(lat, 99):.1f} ms")
+        print(f"BENCH panel_{placement}_button_latency_max {lat.max():.1f} ms")
+        print(f"BENCH panel_{placement}_scene_update_rate {r['scene_hz']:.1f} Hz")
+        print(f"BENCH panel_{placement}_link_cycle_rate {r['link_hz']:.0f} Hz")
+        print(f"BENCH panel_{placement}_link_deadline_misses_during_clicks {r['misses_clicks']} count")
+        print(f"BENCH panel_{placement}_link_deadline_misses_idle_baseline {r['misses_idle']} count")
+        print(f"BENCH panel_{placement}_measure_window {r['window_s']:.1f} s (recording {r['recorded_s']:.1f} s)")
     return 0
 
 

@@ -1,4 +1,4 @@
-"""Child processes that end with their parent.
+"""Child processes that end with their parent, and start without thread pools.
 
 The link and emulator processes are multiprocessing children of the
 appliance. If the appliance is killed (kill -9 cannot be caught), its
@@ -7,6 +7,7 @@ PR_SET_PDEATHSIG has the kernel send them SIGTERM instead.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import signal
@@ -29,3 +30,27 @@ def end_with_parent() -> bool:
     if os.getppid() == 1:
         os.kill(os.getpid(), signal.SIGTERM)
     return True
+
+
+_THREAD_POOL_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def single_threaded_children():
+    """Processes started inside this block load numpy with one BLAS/OpenMP thread.
+
+    A 1 kHz process needs no math thread pool, and OpenBLAS's workers spin
+    after every call on the cores the cycle needs (measured: the link's
+    deadline misses fell to the host's own timer baseline without them).
+    Settings the user made are kept; the parent's environment is restored.
+    """
+    saved = {name: os.environ.get(name) for name in _THREAD_POOL_VARIABLES}
+    for name, value in saved.items():
+        if value is None:
+            os.environ[name] = "1"
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)

@@ -34,7 +34,7 @@ from typing import Any, Callable
 import numpy as np
 
 from drivers.fri.codec import FriState
-from drivers.lifecycle import end_with_parent
+from drivers.lifecycle import end_with_parent, single_threaded_children
 from sim.demonstrator import EmulatedHand
 from sim.control import DEFAULT_CONTROL_PORT, LOOPBACK, ControlRequestError, ControlServer, EmulatorControlError
 from sim.faults import FaultConfig, FaultConfigError, FaultyPath
@@ -605,7 +605,8 @@ class EmulatorProcess:
 
     def start(self, timeout_s: float = 30.0) -> "EmulatorProcess":
         """Start and wait until the sockets are bound; raises EmulatorError."""
-        self._process.start()
+        with single_threaded_children():
+            self._process.start()
         self._child_conn.close()
         if not self._conn.poll(timeout_s):
             self._process.kill()

@@ -37,7 +37,7 @@ from drivers.ati.errors import FtError
 from drivers.fri.link import CONTROL_RESULT_TEXT, ControlResult, FriLink, LinkConfig, LinkError, TrajectoryState
 from drivers.fri.safety import SafetyLimits, check_trajectory
 from drivers.fri.stats import STATS_DTYPE, summarize
-from drivers.lifecycle import end_with_parent
+from drivers.lifecycle import end_with_parent, single_threaded_children
 from drivers.ring import RingReader, ShmRing
 from drivers.types import CYCLE_SAMPLE_DTYPE, SETPOINT_DTYPE, LinkMode
 
@@ -290,7 +290,8 @@ class LinkProcess:
             name="fri-link",
             daemon=True,
         )
-        self._process.start()
+        with single_threaded_children():
+            self._process.start()
         status = self._status.records[0]
         deadline = time.monotonic() + timeout_s
         while not status["running"]:

@@ -1,5 +1,6 @@
 """The link in its own process, driven through LinkClient over shared memory,
 against the fake KRC over loopback UDP."""
+import os
 import threading
 import time
 
@@ -126,3 +127,13 @@ def test_a_taken_port_is_a_clear_error(link_process):
     proc, _ = link_process
     with pytest.raises(LinkError, match="cannot bind"):
         LinkProcess(LinkConfig(listen_port=proc.address[1]), rt_priority=None).start()
+
+
+def test_the_link_process_runs_without_a_math_thread_pool(monkeypatch):
+    # make test exports OPENBLAS_NUM_THREADS=1; a user's shell does not
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        monkeypatch.delenv(name, raising=False)
+    with LinkProcess(LinkConfig(listen_port=0), rt_priority=None) as proc:
+        threads = os.listdir(f"/proc/{proc.pid}/task")
+        assert len(threads) == 1, f"the link process has {len(threads)} threads"
+    assert "OPENBLAS_NUM_THREADS" not in os.environ  # the parent's environment is left as it was
