@@ -9,14 +9,15 @@ same length without browser activity (baseline). Two placements in one run:
 * shared: browser, appliance, emulator and link on every core, as when the
   browser runs on the appliance PC itself (here: software WebGL);
 * niced: the same, with the browser at nice 10, so the appliance's
-  processes come first (a kiosk browser on the appliance PC, set up so);
-* split (machines with 2+ cores): the browser and its driver on the last
-  core, the appliance (panel server, recorder, emulator, link) on the rest,
-  as when the operator's browser runs on another machine.
+  processes come first (a kiosk browser on the appliance PC, set up so).
+
+(Pinning the browser to one core of two, as if it ran on another machine,
+is not measurable here: software-WebGL Chromium on one core does not
+complete a click within 60 s.)
 
 Prints BENCH lines per placement. Needs the real appliance and /usr/bin/chromium.
 
-    .venv/bin/python bench/bench_panel.py [--clicks 20] [--placement shared niced split]
+    .venv/bin/python bench/bench_panel.py [--clicks 20] [--placement shared niced]
 """
 from __future__ import annotations
 
@@ -43,14 +44,8 @@ def measure(placement: str, clicks: int) -> dict:
     """One appliance + one browser, placed as ``placement`` says; the figures of the click window and the idle one."""
     from playwright.sync_api import sync_playwright
 
-    cores = sorted(os.sched_getaffinity(0))
-    split = placement == "split"
-    if split:
-        os.sched_setaffinity(0, cores[-1:])  # the Playwright driver and Chromium inherit this
     data_dir = Path(tempfile.mkdtemp(prefix="bench-panel-"))
     with sync_playwright() as pw:
-        if split:
-            os.sched_setaffinity(0, cores[:-1])  # the appliance's processes and threads inherit this
         app = start_appliance(data_dir)
         panel = Panel(app, port=0, data_dir=data_dir, print_fn=lambda *_a: None).start()
         try:
@@ -78,7 +73,6 @@ def measure(placement: str, clicks: int) -> dict:
         finally:
             panel.stop()
             app.stop()
-            os.sched_setaffinity(0, cores)
     return {
         "latencies": latencies,
         "scene_hz": (u1 - u0) / (t1 - t0),
@@ -93,12 +87,10 @@ def measure(placement: str, clicks: int) -> dict:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--clicks", type=int, default=20)
-    parser.add_argument("--placement", nargs="+", choices=("shared", "niced", "split"),
-                        default=["shared", "niced", "split"])
+    parser.add_argument("--placement", nargs="+", choices=("shared", "niced"), default=["shared", "niced"])
     args = parser.parse_args()
-    placements = [p for p in args.placement if p == "shared" or len(os.sched_getaffinity(0)) >= 2]
     print(f"# {len(os.sched_getaffinity(0))} cores; load average {os.getloadavg()[0]:.2f}")
-    for placement in placements:
+    for placement in args.placement:
         r = measure(placement, args.clicks)
         lat = r["latencies"]
         print(f"BENCH panel_{placement}_button_latency_p50 {np.percentile(lat, 50):.1f} ms")

@@ -20,12 +20,15 @@ import viser.uplot
 
 from appliance.api import LinkStatus, LiveState
 from ui.client_context import ClientContext
+from ui.force_arrow import ForceArrow
 from ui.model_scene import ModelScene
 
 log = logging.getLogger(__name__)
 
 FORCE_ARROW_M_PER_N = 0.01  # 10 N draws a 0.1 m arrow
 MIN_ARROW_N = 0.5
+ARROW_DEADBAND_N = 0.3  # redraw the arrow when the force changed by more (N)
+ARROW_DEADBAND_M = 0.001  # or the TCP moved by more (m)
 _X_SECONDS = {"x": {"time": False}}  # uPlot's x axis is a date by default
 
 
@@ -81,12 +84,14 @@ class LiveView:
         gui, scene = ctx.client.gui, ctx.client.scene
         self.replaying = False
         self.followers: list[Callable[[ModelScene], None]] = []
+        # Shadow passes re-render the scene per light on every change; a
+        # software-rendered browser then answers buttons hundreds of ms late.
+        scene.configure_default_lights(enabled=True, cast_shadow=False)
         self.arm = ModelScene(scene, model, root="/robot")
         self.tcp = scene.add_frame("/tcp", axes_length=0.08, axes_radius=0.004)
-        self.force = scene.add_arrows(
-            "/force", points=np.zeros((1, 2, 3)), colors=(230, 40, 40), shaft_radius=0.006, head_radius=0.014, head_length=0.03
-        )
-        self.force.visible = False
+        self.force = ForceArrow(scene, "/force", FORCE_ARROW_M_PER_N)
+        self._arrow_force = np.zeros(3)
+        self._arrow_origin = np.zeros(3)
         scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.1, position=(0.0, 0.0, -0.0005))
 
         with gui.add_folder("Status", order=0):
@@ -123,10 +128,14 @@ class LiveView:
         self.tcp.wxyz = wxyz
         f = np.asarray(s.wrench_base[:3], dtype=float)
         if np.linalg.norm(f) >= MIN_ARROW_N:
-            self.force.points = np.array([[pose[:3, 3], pose[:3, 3] + FORCE_ARROW_M_PER_N * f]], dtype=np.float32)
-            self.force.visible = True
-        else:
-            self.force.visible = False
+            # Sensor noise alone would redraw the scene every update (costly in
+            # a software-rendered browser): move the arrow on visible changes only.
+            if (not self.force.visible or np.linalg.norm(f - self._arrow_force) > ARROW_DEADBAND_N
+                    or np.linalg.norm(pose[:3, 3] - self._arrow_origin) > ARROW_DEADBAND_M):
+                self.force.show(pose[:3, 3], f)
+                self._arrow_force, self._arrow_origin = f, pose[:3, 3].copy()
+        elif self.force.visible:
+            self.force.hide()
         for follow in self.followers:
             follow(self.arm)
 
