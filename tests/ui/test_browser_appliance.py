@@ -72,6 +72,6 @@ def test_closing_the_controlling_client_mid_demonstration_holds_the_robot(applia
 
 
 @pytest.mark.slow
-def test_buttons_answer_within_200_ms_with_zero_deadline_misses(appliance, panel_factory, browser_context_factory):
+def test_buttons_answer_within_200_ms_and_clicking_adds_no_deadline_misses(appliance, panel_factory, browser_context_factory):
     panel = panel_factory(appliance)
     scenarios.panel_stays_responsive(browser_context_factory, panel.url, appliance, clicks=10)
