@@ -426,7 +426,8 @@ class Appliance:
                              metadata={"demonstrator": "scripted", "seed": seed})
         report = (lambda phase, fraction: progress(fraction, phase)) if progress else None
         try:
-            summary = ScriptedDemonstrator(control, board, seed=seed).run(report)
+            summary = ScriptedDemonstrator(control, board, seed=seed,
+                                           in_teach=lambda: self.client.status().mode == LinkMode.TEACH).run(report)
         except (DemonstratorError, ValueError) as exc:
             self.stop_recording()
             self.set_mode("hold")

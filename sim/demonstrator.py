@@ -295,11 +295,13 @@ class ScriptedDemonstrator:
 
     ``seed`` draws the human variability; ``board_seed`` names the emulator's
     board (grain); ``cut``: arm the cutting model for the stroke (chips on the
-    scale). The link must be in TEACH mode while ``run`` runs.
+    scale). The link must be in TEACH mode while ``run`` runs; ``in_teach()``,
+    asked before every update, ends the demonstration (DemonstratorError, the
+    hand lets go) once the arm left it, so the hand never pushes a holding arm.
     """
 
     def __init__(self, control, board: str, seed: int = 0, *, board_seed: int = 0, cut: bool = True,
-                 timeout_s: float = 120.0) -> None:
+                 timeout_s: float = 120.0, in_teach: Callable[[], bool] | None = None) -> None:
         self.control = control
         self.board = preset(board).name
         self.spec = demo_spec(self.board)
@@ -307,6 +309,7 @@ class ScriptedDemonstrator:
         self.board_seed = int(board_seed)
         self.cut = cut
         self.timeout_s = float(timeout_s)
+        self.in_teach = in_teach
         self.variation = HumanVariation.draw(self.seed)
         self.planing = PlaningControl(control)
         self.updates = 0
@@ -422,6 +425,8 @@ class ScriptedDemonstrator:
               press_programme: dict | None = None) -> dict:
         if time.monotonic() > self._deadline:
             raise DemonstratorError(f"the demonstration did not finish within {self.timeout_s:.0f} s")
+        if self.in_teach is not None and not self.in_teach():
+            raise DemonstratorError("the arm left teach mode; the hand let go")
         previous = self._state.get("sim_time_s")
         self._state = self.control.call(
             "hand_set", position_m=_list(position), velocity_m_s=_list(velocity), stiffness_n_m=_list(stiffness),

@@ -72,3 +72,33 @@ def test_one_emulated_stroke_removes_chips_and_the_scale_reads_them(app):
     assert measured["t_s"][-1] == pytest.approx(stroke.time_s[-1], abs=0.05)  # the KRC's clock
     assert np.ptp(measured["position_m"][:, 1]) == pytest.approx(stroke.along_m[-1] - stroke.along_m[0], abs=0.03)
     assert app.emulator_control().call("board_state")["strokes_cut"] == 1  # the board A of seed 7 is planed once
+
+
+def test_the_demonstrator_lets_go_when_the_arm_leaves_teach_mode(app):
+    import threading
+    import time
+
+    from appliance.errors import UserError
+
+    outcome = {}
+
+    def demonstrate():
+        try:
+            app.run_scripted_demonstrator("B", seed=3)
+        except UserError as exc:
+            outcome["error"] = str(exc)
+
+    worker = threading.Thread(target=demonstrate)
+    worker.start()
+    deadline = time.monotonic() + 20.0
+    while app.link_status().mode != "teach" and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.5)  # carrying the plane
+    app.set_mode("hold")  # e.g. the controlling client went away
+    worker.join(20.0)
+    assert not worker.is_alive()
+    assert "left teach mode" in outcome.get("error", "")
+    assert app.link_status().mode == "hold"
+    held = np.asarray(app.emulator_control().truth()["tcp_pose"])[:3, 3]
+    time.sleep(0.5)
+    assert np.linalg.norm(np.asarray(app.emulator_control().truth()["tcp_pose"])[:3, 3] - held) < 0.002
