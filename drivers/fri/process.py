@@ -25,6 +25,7 @@ import enum
 import gc
 import multiprocessing
 import os
+import signal
 import sys
 import threading
 import time
@@ -214,6 +215,9 @@ def _open_ft_sensor(config: LinkConfig, status):
 
 def _link_process_main(config: LinkConfig, handle: LinkHandle, rt_priority: int | None, cpus) -> None:
     end_with_parent()
+    # Ctrl-C reaches the whole process group: the parent stops the link in
+    # order (SHUTDOWN); the link keeps answering the robot until then.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     status_ring = ShmRing(STATUS_DTYPE, name=handle.status_block)
     status = status_ring.records[0]
     samples = ShmRing(CYCLE_SAMPLE_DTYPE, name=handle.sample_ring)
