@@ -8,28 +8,24 @@ import time
 
 
 def test_ctrl_c_stops_the_appliance_and_its_processes_cleanly(tmp_path, free_ports_toml):
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "appliance", "--config", str(free_ports_toml), "--data-dir", str(tmp_path), "serve"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
-    )
-    lines = []
+    log = tmp_path / "serve.log"
+    with open(log, "w") as out:  # a file, not a pipe: the child processes hold it open too
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "appliance", "--config", str(free_ports_toml), "--data-dir", str(tmp_path), "serve"],
+            stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+        )
     try:
         deadline = time.monotonic() + 90.0
-        while time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if "robot holding" in line:
-                break
-        assert any("robot holding" in line for line in lines), "".join(lines)
+        while "robot holding" not in log.read_text() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert "robot holding" in log.read_text(), log.read_text()
         time.sleep(1.0)
         os.killpg(proc.pid, signal.SIGINT)
-        rest, _ = proc.communicate(timeout=60)
+        proc.wait(timeout=60)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-    output = "".join(lines) + rest
+    output = log.read_text()
     assert proc.returncode == 0, output
     assert "stopped cleanly" in output
     assert "Traceback" not in output and "KeyboardInterrupt" not in output, output
