@@ -124,7 +124,7 @@ def run_link_against_emulator(seconds: float, mode: LinkMode, rt_priority: int |
                 steal_before = _steal_ticks()
                 receive, send = multiprocessing.get_context("spawn").Pipe(duplex=False)
                 baseline = multiprocessing.get_context("spawn").Process(
-                    target=_timer_baseline, args=(seconds, (rt_priority or 0) - 1 or None, send), daemon=True)
+                    target=_timer_baseline, args=(seconds, rt_priority - 1 if rt_priority else None, send), daemon=True)
                 baseline.start()
                 t0 = time.monotonic()
                 ft_valid = cycles_seen = 0
