@@ -107,8 +107,17 @@ class Emulation:
         app.start_recording(name or f"scripted {board}", task, board,
                             metadata={"demonstrator": "scripted", "seed": seed})
         report = (lambda phase, fraction: progress(fraction, phase)) if progress else None
+        wait_for_s = None
+        if app.client.clock_held:  # lockstep: the emulator runs the hand's programme while we wait for it
+            from drivers.fri.process import GateEvent, LinkCommandError
+
+            def wait_for_s(seconds: float) -> None:
+                try:
+                    app.client.run_for_s(seconds, GateEvent.MODE_CHANGE, "the scripted demonstration")
+                except LinkCommandError as exc:
+                    raise DemonstratorError(str(exc)) from None
         try:
-            summary = ScriptedDemonstrator(control, board, seed=seed,
+            summary = ScriptedDemonstrator(control, board, seed=seed, wait_for_s=wait_for_s,
                                            in_teach=lambda: app.client.status().mode == LinkMode.TEACH).run(report)
         except (DemonstratorError, ValueError) as exc:
             app.stop_recording()

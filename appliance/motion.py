@@ -35,7 +35,7 @@ import numpy as np
 from appliance.errors import UserError
 from drivers.fri.link import TrajectoryState
 from drivers.fri.motion import DEFAULT_DAMPING, DEFAULT_HOLD_STIFFNESS
-from drivers.fri.process import LinkCommandError
+from drivers.fri.process import GateEvent, LinkCommandError
 from drivers.fri.safety import TrajectoryRejected
 from drivers.fri.trajectory import from_samples, point_to_point
 from drivers.types import LinkMode
@@ -45,6 +45,7 @@ CONTROL_PERIOD_S = 0.001
 LINK_ABORTS = (TrajectoryState.ABORTED_FRI, TrajectoryState.ABORTED_LINK_LOSS)
 START_ATTEMPTS = 3  # a trajectory the link could not take at this instant is offered again
 _POLL_S = 0.004
+WATCH_GRANT_S = 0.02  # lockstep clock held: a watcher sees the samples this often (emulator seconds)
 
 # A watcher gets the cycle samples that arrived since its last call and returns None to go
 # on, or a short reason to stop the motion (the robot then holds where it is).
@@ -123,7 +124,11 @@ def stream(client, points: np.ndarray, *, timeout_s: float | None = None, what: 
 
     Returns how it ended (done, aborted by the link, or stopped by ``watch``); raises
     MotionRefused before anything moves, MotionTimeout (robot put on hold) after
-    ``timeout_s`` (default: 10 s + 20 times the trajectory's duration).
+    ``timeout_s`` (default: 10 s + 20 times the trajectory's duration). With the lockstep
+    clock held (drivers/fri/process.py) the emulator runs until the trajectory ends (in
+    grants of WATCH_GRANT_S while ``watch`` looks at the samples, so it stops the motion at
+    a cycle fixed by the samples, not by the host's scheduling) and ``timeout_s`` counts
+    emulator seconds.
     """
     duration = float(points["t_s"][-1]) if len(points) else 0.0
     limit = timeout_s if timeout_s is not None else 10.0 + 20.0 * duration  # a loaded host runs the emulator slower
@@ -142,7 +147,8 @@ def stream(client, points: np.ndarray, *, timeout_s: float | None = None, what: 
             if attempt == START_ATTEMPTS - 1:
                 raise MotionRefused(f"motion refused: {exc}") from None
     chunks: list[np.ndarray] = []
-    deadline = time.monotonic() + limit
+    held = client.clock_held
+    deadline = (client.status().krc_clock_s if held else time.monotonic()) + limit
     while True:
         status = client.status()
         ours = status.trajectory_id == trajectory_id
@@ -163,14 +169,21 @@ def stream(client, points: np.ndarray, *, timeout_s: float | None = None, what: 
                 if len(tail):
                     chunks.append(tail)
             return MotionEnd(status, None, np.concatenate(chunks) if chunks else None)
-        if time.monotonic() > deadline:
+        if (status.krc_clock_s if held else time.monotonic()) > deadline:
             try:
                 client.set_mode(LinkMode.HOLD)
             except LinkCommandError:
                 pass
-            raise MotionTimeout(f"{what} did not finish within {limit:.0f} s (trajectory "
-                                f"{status.trajectory_state.name.lower()}); the robot holds")
-        time.sleep(_POLL_S)
+            raise MotionTimeout(f"{what} did not finish within {limit:.0f} s{' of emulator time' if held else ''} "
+                                f"(trajectory {status.trajectory_state.name.lower()}); the robot holds")
+        if held:
+            grant = WATCH_GRANT_S if watch is not None else limit
+            try:
+                client.run_for_s(grant, GateEvent.TRAJECTORY_END | GateEvent.MODE_CHANGE, what)
+            except LinkCommandError as exc:
+                raise MotionAborted(f"{what}: {exc}") from None
+        else:
+            time.sleep(_POLL_S)
 
 
 def execute(client, points: np.ndarray, timeout_s: float | None = None, what: str = "the motion"):

@@ -44,8 +44,9 @@ from recorder.recovery import recover_all
 
 
 def _episode_summary(path: str) -> tuple[float, float]:
-    """Duration (s) and peak compensated contact force (N) of a recorded episode
-    (read once per file version: listing episodes must not reread every file)."""
+    """Duration (s, on the robot's clock: in lockstep the host's runs otherwise) and peak
+    compensated contact force (N) of a recorded episode (read once per file version: listing
+    episodes must not reread every file)."""
     try:
         stat = os.stat(path)
     except OSError:
@@ -63,7 +64,7 @@ def _episode_summary_of(path: str, _size: int, _mtime_ns: int) -> tuple[float, f
         return 0.0, 0.0
     wrench = ep.wrench_ft_base[ep.ft_valid.astype(bool)] if ep.ft_valid.any() else ep.wrench_krc
     peak = float(np.linalg.norm(wrench[:, :3], axis=1).max()) if len(wrench) else 0.0
-    return float(ep.t_s[-1] - ep.t_s[0]), peak
+    return float(ep.krc_t_s[-1] - ep.krc_t_s[0]), peak
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -77,10 +78,15 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
 class Appliance:
     """One running appliance. Use as a context manager or start()/stop()."""
 
-    def __init__(self, config: Config, data_dir: Path, *, lockstep: bool | None = None, rt_priority: int | None = 80):
+    def __init__(self, config: Config, data_dir: Path, *, lockstep: bool | None = None, rt_priority: int | None = 80,
+                 hold_clock: bool = False):
+        """``hold_clock`` (with the lockstep emulator): the emulator's time passes only while the
+        appliance waits for it (drivers/fri/process.py), so an unattended run computes the same
+        numbers however the host schedules it; the panel's interactive use leaves it free."""
         self.config = config
         self.data_dir = Path(data_dir)
         self.lockstep = config.emulator.lockstep if lockstep is None else lockstep
+        self.hold_clock = bool(hold_clock and self.lockstep and emulation.configured(config))
         self.rt_priority = rt_priority
         self.emulation: Emulation | None = Emulation(config, self.lockstep) if emulation.configured(config) else None
         self.link: LinkProcess | None = None
@@ -116,6 +122,8 @@ class Appliance:
                     listen_port=listen_port,
                     limits=limits,
                     ft=self._ft_connection(),
+                    lockstep=self.lockstep and self.emulation is not None,
+                    hold_clock=self.hold_clock,
                 ),
                 rt_priority=self.rt_priority,
             ).start(timeout_s)
@@ -248,6 +256,8 @@ class Appliance:
         bias later recordings subtract; returns it (N, Nm)."""
         if not self.client.status().ft_connected:
             raise UserError(f"no F/T sensor to tare: {self.client.status().ft_error or 'none configured'}")
+        if self.client.clock_held:  # lockstep: let the window's cycles pass (one sample each)
+            self.client.run_cycles(window_samples + 1, what="the tare's samples")
         deadline = time.monotonic() + 5.0
         samples = self.ft_samples(window_samples)
         while len(samples) < window_samples and time.monotonic() < deadline:

@@ -12,7 +12,10 @@ Operations (served by sim/emulator.py): ping, push, clear_push, truth,
 set_fault, set_power, stats, shutdown.
 
 ``ControlServer`` never blocks: the emulator's cycle loop polls it between
-FRI datagrams, so the channel needs no thread and no lock.
+FRI datagrams, so the channel needs no thread and no lock. A request the
+client sent again (its reply was late or lost) is not executed twice: the
+server answers a repeated id from the same client with the reply it already
+gave, so a retried "planing_begin" or "scale_read" changes nothing.
 """
 from __future__ import annotations
 
@@ -50,6 +53,8 @@ class ControlServer:
         self.sock.setblocking(False)
         self.requests = 0
         self.bad_requests = 0
+        self.repeated_requests = 0
+        self._last_reply: dict = {}  # client address -> (request id, reply bytes)
 
     @property
     def address(self) -> tuple[str, int]:
@@ -70,7 +75,18 @@ class ControlServer:
                 return n
             n += 1
             self.requests += 1
-            self._reply(addr, self._serve(data, handler))
+            rid = _request_id(data)
+            last = self._last_reply.get(addr)
+            if rid is not None and last is not None and last[0] == rid:
+                self.repeated_requests += 1
+                self._send(addr, last[1])
+                continue
+            reply = json.dumps(self._serve(data, handler)).encode()
+            if rid is not None:
+                if len(self._last_reply) > 256:  # clients come and go: forget the oldest
+                    self._last_reply.pop(next(iter(self._last_reply)))
+                self._last_reply[addr] = (rid, reply)
+            self._send(addr, reply)
 
     def _serve(self, data: bytes, handler: Handler) -> dict:
         try:
@@ -89,14 +105,24 @@ class ControlServer:
             self.bad_requests += 1
             return {"id": rid, "ok": False, "error": f"{type(exc).__name__}: {exc}"}
 
-    def _reply(self, addr, reply: dict) -> None:
+    def _send(self, addr, reply: bytes) -> None:
         try:
-            self.sock.sendto(json.dumps(reply).encode(), addr)
+            self.sock.sendto(reply, addr)
         except OSError:
             pass  # the client went away; nothing to tell
 
     def close(self) -> None:
         self.sock.close()
+
+
+def _request_id(data: bytes):
+    """The integer id of a request datagram, or None (cheap: no full parse of a bad request)."""
+    try:
+        request = json.loads(data)
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    rid = request.get("id") if isinstance(request, dict) else None
+    return rid if isinstance(rid, int) and not isinstance(rid, bool) else None
 
 
 class EmulatorControl:

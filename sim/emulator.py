@@ -16,9 +16,26 @@ Real time (default): one measurement per cycle on a wall-clock schedule
 perf_counter); right after each send the physics steps with the newest
 command, so the step never delays a send and every command takes effect one
 cycle after it arrived. Received datagrams carry kernel arrival stamps, so
-latency grading is not skewed by the step. Lockstep: the next
-measurement goes out as soon as the command to the previous one arrived, or
-after ``lockstep_timeout_s`` (counted; the grading counts the miss).
+latency grading is not skewed by the step. Real-time runs are timing-dependent
+by nature: which cycle a command, an F/T poll or a control request lands in
+depends on the host's scheduling.
+
+Lockstep: emulator time is the only clock of everything the emulator
+computes. The next measurement goes out as soon as the command to the
+previous one arrived, and not before: however long the remote takes (a link
+holding the clock while the appliance decides, a loaded host), the emulator
+waits without a timeout, steps nothing and counts no miss; the link quality
+is graded on the emulator's clock (every answer arrives "at once"). A
+measurement that found nobody listening (ICMP port unreachable, reported
+through IP_RECVERR: the link not up yet, or restarting) is sent again after
+``LOCKSTEP_RESEND_S``, still for the same cycle. So the sequence of states is
+fixed by the commands alone: the physics, the F/T sample a poll gets (the
+sensor thread answers with the wrench of the measurement the link last got,
+since the lockstep link polls before it answers), the hand's programme, the
+cutting model (its draws seeded per stroke) and the scale (one settled
+reading per load) do not depend on wall-clock time. Only with fault
+injection on (a lossy or delaying path) does a lockstep cycle end after
+``lockstep_timeout_s`` without an answer (counted in ``lockstep_timeouts``).
 
 The loop is single-threaded: FRI commands, delayed datagrams of the fault
 paths and control-channel requests are all served from one select() between
@@ -47,7 +64,6 @@ from sim.demonstrator import EmulatedHand
 from sim.control import DEFAULT_CONTROL_PORT, LOOPBACK, ControlRequestError, ControlServer, EmulatorControlError
 from sim.faults import FaultConfig, FaultConfigError, FaultyPath
 from sim.krc import Krc, KrcConfig, KrcConfigError
-from sim.krc_quality import QualityConfig
 from sim.planing_emulation import PLANING_OPS, PlaningEmulation, handle_planing_request
 
 DEFAULT_REMOTE = ("127.0.0.1", 49938)
@@ -60,6 +76,11 @@ _FT_SWITCH_INTERVAL_S = 0.0001
 #: process got round to reading it. Python's socket module does not name it.
 _SO_TIMESTAMPNS = 35
 _TIMESPEC = struct.Struct("qq")
+#: Linux IP_RECVERR: ICMP errors of unconnected UDP sends are reported on the
+#: socket (ECONNREFUSED on the next receive) instead of being dropped.
+_IP_RECVERR = 11
+LOCKSTEP_RESEND_S = 0.02  # a lockstep measurement nobody received goes out again after this long
+_LOCKSTEP_STOP_CHECK_S = 0.1  # a lockstep wait for an answer looks at the stop request this often
 
 
 class EmulatorError(RuntimeError):
@@ -75,7 +96,7 @@ class EmulatorConfig:
     cycle_ms: float = 1.0
     scene: str = "planing"
     lockstep: bool = False
-    lockstep_timeout_s: float = 0.05
+    lockstep_timeout_s: float = 0.05  # only with fault injection on: a lost datagram must not stall the cycle
     lockstep_spin_s: float = 0.001  # poll for the answer this long before sleeping in select()
     control_port: int | None = DEFAULT_CONTROL_PORT  # None: no control channel; 0: any free
     ft_port: int | None = 0  # emulated ATI NETCANOEM behind socketcand on 127.0.0.1; None: no sensor
@@ -113,16 +134,11 @@ class EmulatorConfig:
             raise EmulatorError(f"krc.cycle_s ({self.krc.cycle_s}) disagrees with cycle_ms ({self.cycle_ms})")
 
     def krc_config(self) -> KrcConfig:
-        """The KRC settings; in lockstep the link quality is graded against the
-        lockstep timeout, since the emulated cycle then waits for the answer
-        and a late answer on a busy host is not a timing failure of the link."""
+        """The KRC settings (in lockstep the link quality is graded on the emulator's clock)."""
         try:
             if self.krc is not None:
                 return self.krc
-            cycle_s = self.cycle_ms / 1000.0
-            if self.lockstep:
-                return KrcConfig(cycle_s=cycle_s, quality=QualityConfig.for_cycle(max(cycle_s, self.lockstep_timeout_s)))
-            return KrcConfig(cycle_s=cycle_s)
+            return KrcConfig(cycle_s=self.cycle_ms / 1000.0)
         except KrcConfigError as exc:
             raise EmulatorError(str(exc)) from None
 
@@ -187,13 +203,13 @@ def _vector(value, n: int, name: str) -> list[float]:
     return out
 
 
-def _start_ft_device(config: EmulatorConfig, wrench_source):
+def _start_ft_device(config: EmulatorConfig, wrench_source, clock):
     from sim.ati_device import EmulatedNetCanOem
     from sim.socketcand_server import SocketcandServer
 
     from drivers.ati.sensor import MINI45_CALIBRATIONS
 
-    device = EmulatedNetCanOem(None, wrench_source, seed=config.ft_seed,
+    device = EmulatedNetCanOem(None, wrench_source, seed=config.ft_seed, clock=clock,
                                rated_range=MINI45_CALIBRATIONS[config.ft_calibration])
     return SocketcandServer(device.handle, port=config.ft_port).start()
 
@@ -217,6 +233,10 @@ class Emulator:
             raise EmulatorError(f"cannot bind the KRC socket to {LOOPBACK}:{config.local_port}: {exc}") from None
         self.fri_sock.setblocking(False)
         self.kernel_timestamps = _enable_kernel_timestamps(self.fri_sock)
+        if config.lockstep:
+            # a measurement sent before the link listens must be sent again (same cycle)
+            self.fri_sock.setsockopt(socket.IPPROTO_IP, _IP_RECVERR, 1)
+        self._refused = False  # lockstep: the last measurement found no listener
         self._ancbufsize = socket.CMSG_SPACE(_TIMESPEC.size)
         self._wall_minus_perf_s = time.time() - perf_counter()
         self.control = None
@@ -230,7 +250,8 @@ class Emulator:
         self.ft_server = None
         if config.ft_port is not None:
             try:
-                self.ft_server = _start_ft_device(config, lambda: self._ft_truth)
+                # the sensor warms up on the emulator's clock, like everything it computes
+                self.ft_server = _start_ft_device(config, lambda: self._ft_truth, lambda: self.krc.sim_time_s)
             except Exception:
                 self.fri_sock.close()
                 if self.control:
@@ -308,7 +329,7 @@ class Emulator:
             self._send_now(wire)
 
     def _deliver_command(self, data: bytes) -> None:
-        self.krc.on_datagram(data, perf_counter())
+        self.krc.on_datagram(data, self.krc.sim_time_s if self.config.lockstep else perf_counter())
 
     def _arrival_s(self, ancdata) -> float:
         """A datagram's arrival on the perf_counter clock (kernel stamp if any)."""
@@ -321,10 +342,16 @@ class Emulator:
     def _drain_fri(self) -> None:
         krc, cmd_path, view = self.krc, self.cmd_path, self._rxview
         buffers = [self._rxbuf]
+        lockstep = self.config.lockstep
         while True:
             try:
                 n, ancdata, _, _ = self.fri_sock.recvmsg_into(buffers, self._ancbufsize)
             except (BlockingIOError, InterruptedError):
+                return
+            except ConnectionRefusedError:
+                if lockstep:
+                    self._refused = True
+                    self._drain_error_queue()
                 return
             except OSError:
                 return  # e.g. an ICMP error report; the next cycle carries on
@@ -333,7 +360,15 @@ class Emulator:
                 cmd_path.submit(bytes(view[:n]), now)
                 cmd_path.release(now, self._deliver_command)
             else:
-                krc.on_datagram(view[:n], now)
+                krc.on_datagram(view[:n], krc.sim_time_s if lockstep else now)
+
+    def _drain_error_queue(self) -> None:
+        """Read the ICMP reports IP_RECVERR queued (they count against the receive buffer)."""
+        while True:
+            try:
+                self.fri_sock.recvmsg(64, 512, socket.MSG_ERRQUEUE)
+            except OSError:
+                return
 
     def _release_due(self, now_s: float) -> None:
         if self.msr_path.active or self.msr_path.next_release_s() is not None:
@@ -408,7 +443,7 @@ class Emulator:
             hand.before_cycle()  # the demonstrator's pushes for this cycle's physics steps
         if planing is not None and planing.active:
             planing.before_cycle()  # the blade's forces for this cycle's physics steps
-        wire = self.krc.advance(t0)
+        wire = self.krc.advance(self.krc.sim_time_s if self.config.lockstep else t0)
         if self._ft_truth is not None:
             # A fresh array each cycle: the sensor's server thread reads it
             # while the next step runs, and never sees a half-written one.
@@ -446,27 +481,49 @@ class Emulator:
                     tick += late  # resynchronise rather than send a burst
 
     def _run_lockstep(self, stop: Callable[[], bool]) -> None:
-        krc, timeout, spin = self.krc, self.config.lockstep_timeout_s, self.config.lockstep_spin_s
+        krc, spin = self.krc, self.config.lockstep_spin_s
         control = self.control
         wire = self._advance()
         n = 0
-        timed_out = False
-        while not ((timed_out or n % _STOP_CHECK_EVERY == 0) and stop()):
+        while n % _STOP_CHECK_EVERY != 0 or not stop():
             n += 1
             now = perf_counter()
             self._send_measurement(wire, now)
-            krc.on_sent(now)
+            krc.on_sent(krc.sim_time_s)
             self._wall_minus_perf_s = time.time() - perf_counter()
             self._spin_for_answer(now + spin)
-            self._service_until(now + timeout, until_answered=True)
+            if not krc.current_answered and not self._wait_for_answer(wire, now, stop):
+                if stop():
+                    return
+                self.lockstep_timeouts += 1  # fault injection lost a datagram: the cycle goes on
             if control is not None:
                 # A prompt answer returns before select() sees the control socket:
                 # poll it every cycle (one non-blocking recvfrom) so requests never wait.
                 control.poll(self._handle_control)
-            timed_out = not krc.current_answered
-            if timed_out:
-                self.lockstep_timeouts += 1
             wire = self._advance()
+
+    def _wait_for_answer(self, wire: bytes, sent_s: float, stop: Callable[[], bool]) -> bool:
+        """Serve the sockets until the answer to the measurement sent at ``sent_s`` arrives; False
+        on a stop request or, with fault injection on, after ``lockstep_timeout_s``. A
+        measurement nobody received is sent again (same cycle)."""
+        krc = self.krc
+        while True:
+            now = perf_counter()
+            faults = self.msr_path.active or self.cmd_path.active
+            if faults:
+                deadline = sent_s + self.config.lockstep_timeout_s
+                if now >= deadline:
+                    return False
+            else:
+                deadline = now + (LOCKSTEP_RESEND_S if self._refused else _LOCKSTEP_STOP_CHECK_S)
+            self._service_until(deadline, until_answered=True)
+            if krc.current_answered:
+                return True
+            if not faults and stop():
+                return False
+            if self._refused and perf_counter() >= deadline:
+                self._refused = False
+                self._send_measurement(wire, perf_counter())
 
     def _spin_for_answer(self, until_s: float) -> None:
         """Poll the socket without sleeping: a prompt answer then costs no wake-up."""
@@ -521,12 +578,13 @@ class Emulator:
             "wall_time_s": wall,
         }
 
-    def _light_truth(self) -> dict:
+    def _hand_state(self) -> dict:
         p = self.physics
         return {
             "sim_time_s": self.krc.sim_time_s,
             "tcp_pose": np.asarray(p.tcp_pose(), dtype=float).tolist(),
             "contact_normal_force_n": float(p.contact_normal_force_n()),
+            "programme": self.hand.programme_state() if self.hand is not None else None,
         }
 
     def set_faults(self, path: str, config: FaultConfig) -> None:
@@ -552,13 +610,16 @@ class Emulator:
         if op == "clear_push":
             self.physics.clear_external_wrench()
             return None
-        if op == "hand_set":  # the virtual demonstrator's hand (sim/demonstrator.py)
+        if op in ("hand_set", "hand_programme"):  # the virtual demonstrator's hand (sim/demonstrator.py)
             if self.hand is None:
                 self.hand = EmulatedHand(self.physics)
-            self.hand.set(req)
-            return self._light_truth()
+            if op == "hand_set":
+                self.hand.set(req)
+            else:
+                self.hand.run_programme(req)
+            return self._hand_state()
         if op == "hand_state":
-            return self._light_truth()
+            return self._hand_state()
         if op == "truth":
             return self.truth()
         if op == "set_fault":
@@ -579,7 +640,8 @@ class Emulator:
                 self.planing = self._planing_emulation()
             return handle_planing_request(self.planing, op, req)
         raise ControlRequestError(
-            f"unknown op {op!r}; known: ping, push, clear_push, hand_set, hand_state, truth, set_fault, set_power, stats, shutdown, "
+            f"unknown op {op!r}; known: ping, push, clear_push, hand_set, hand_programme, hand_state, truth, set_fault, "
+            "set_power, stats, shutdown, "
             + ", ".join(PLANING_OPS)
         )
 

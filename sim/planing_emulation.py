@@ -197,6 +197,8 @@ class PlaningEmulation:
         self._peak_normal = 0.0
         self._armed_at: tuple[float, float] | None = None  # (sim time, along) of the last armed cycle
         self._stroke_info: dict = {}
+        self._stroke_seed: int | None = None
+        self._scale_seed = int(scale_seed)
 
     # ----- a board clamped on the bench (black-box mode) ----------------------
 
@@ -244,9 +246,10 @@ class PlaningEmulation:
               fresh_board: bool = False, state_path: str | None = None) -> dict:
         """Arm one stroke on ``board`` (preset "A".."D", grain ``seed``); returns the board's state.
 
-        ``stroke_seed`` draws the stroke's randomness (default: the board's own
-        stroke generator, so a sequence of strokes is reproducible from the
-        board seed). ``fresh_board`` replaces the board by a new one;
+        ``stroke_seed`` draws the stroke's randomness and the scale's reading
+        noise of its chips (default: the board's own stroke generator and the
+        scale's, so a sequence of strokes is reproducible from the board seed;
+        a session seeds every stroke from its seed and the stroke's index). ``fresh_board`` replaces the board by a new one;
         ``state_path`` loads the board's surface saved by ``save_board`` when
         the file exists. A stroke still cutting is ended first.
         """
@@ -262,6 +265,7 @@ class PlaningEmulation:
         blade = spec.blade_projection_mm if blade_projection_mm is None else float(blade_projection_mm)
         seed_arg = None if stroke_seed is None else _int_arg("stroke_seed", stroke_seed)
         self._stroke = begin_stroke(target, blade, seed=seed_arg, lane_across_m=float(lane_across_m))
+        self._stroke_seed = seed_arg
         self._board_key = key
         self._origin = self._centre - 0.5 * target.length_m * self._along
         self._clear_wrench()
@@ -442,7 +446,9 @@ class PlaningEmulation:
                        "mean_depth_mm": 0.0, "blade_projection_mm": self._stroke.blade_projection_mm,
                        "outcome": "no_contact", "peak_resistance_n": 0.0}
         summary.update(info)
-        self.scale.place(summary["chips_mass_g"])
+        # a stroke of a given seed gets the same reading noise whatever ran before it
+        self.scale.place(summary["chips_mass_g"],
+                         None if self._stroke_seed is None else [self._scale_seed, self._stroke_seed, 0x5CA1E])
         if self.pan is not None:
             self.pan.collect(summary["chips_mass_g"])
         self.strokes_finished += 1

@@ -88,7 +88,8 @@ def _run_on_robot(args: argparse.Namespace, settings: SessionSettings, data_dir,
     from appliance.service import Appliance
 
     config = args.app_config
-    with Appliance(config, data_dir, lockstep=True) as app:
+    # The appliance holds the lockstep clock: the same command and seed give the same numbers.
+    with Appliance(config, data_dir, lockstep=True, hold_clock=True) as app:
         app.set_mode("hold")
         app.wait_connected()
         app.tare()

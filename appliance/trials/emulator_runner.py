@@ -27,6 +27,13 @@ The link's force-limit stop (a jam can push back harder than
 ``stop_force_n``) ends a stroke early: the runner resets the link, lifts and
 reports the stroke with ``details["aborted"]``.
 
+Reproducible: stroke i's random draws (the cutting model's, and the scale's
+reading noise of its chips) are seeded from the session seed and i
+(``stroke_seed``), not from whatever ran before it. With the appliance holding
+the lockstep clock (``Appliance(hold_clock=True)``) every move and stroke
+starts at a cycle fixed by the ones before it, so the same command and seed
+give the same chips, bit for bit, however loaded the host is.
+
 The board's surface is kept per session as snapshots ``board-after-<n>.npz``
 (the board after n strokes). Before stroke i the runner puts the emulator's
 board back to snapshot i unless it already is there, so a crash between a
@@ -59,6 +66,11 @@ STROKE_STIFFNESS = (4000.0, 4000.0, 0.0, 200.0, 200.0, 200.0)  # N/m x3, Nm/rad 
 APPROACH_SPEED_M_S = 0.15
 MIN_MOVE_S = 0.4
 _SNAPSHOT = re.compile(r"board-after-(\d+)\.npz$")
+
+
+def stroke_seed(session_seed: int, stroke_index: int) -> int:
+    """The seed of stroke ``stroke_index``'s random draws in the emulator (cutting model, scale)."""
+    return int(np.random.SeedSequence([int(session_seed), int(stroke_index), 0x57]).generate_state(1)[0])
 
 
 class EmulatorRunnerError(UserError):
@@ -157,6 +169,16 @@ class EmulatorStrokeRunner(StrokeRunner):
         self.strokes_done = 0
         self._board_after: int | None = None  # the emulator's board is snapshot n (None: not known)
 
+    def provenance(self) -> dict:
+        """What a rerun of this runner's strokes needs besides the session (its report's ``reproduce``)."""
+        config = self.app.config
+        return {"runner": "emulator", "board_seed": self.seed, "stroke_seeds": "SeedSequence([seed, stroke index, 0x57])",
+                "lockstep": bool(getattr(self.app, "lockstep", False)),
+                "clock_held": bool(self.app.client.clock_held), "cycle_ms": config.robot.cycle_ms,
+                "scene": config.emulator.scene, "sensor_calibration": config.sensor.calibration,
+                "stiffness": list(self.stiffness), "approach_height_m": self.approach_height_m,
+                "seat_depth_m": self.seat_depth_m, "lift_height_m": self.lift_height_m}
+
     # --- the board's snapshots ----------------------------------------------------------
 
     def snapshot_path(self, strokes: int) -> Path:
@@ -199,7 +221,8 @@ class EmulatorStrokeRunner(StrokeRunner):
         points = slowed_to_limit(stroke_points(arrays, self.stiffness), self.app.client.limits.max_speed_m_s)
         started = time.monotonic()
         self._ensure_holding()
-        board_state = self.planing.begin(self.board, self.seed, **self._board_options(stroke_index))
+        board_state = self.planing.begin(self.board, self.seed, stroke_seed=stroke_seed(self.seed, stroke_index),
+                                         **self._board_options(stroke_index))
         self._board_after = None  # cut from here on, until saved
         self._approach(points[0], board_state)
 
@@ -226,7 +249,8 @@ class EmulatorStrokeRunner(StrokeRunner):
         self.strokes_done = stroke_index + 1
         measured = rollout_from_samples(end.samples if end.samples is not None else [])
         details = {"simulated": False, "runner": "emulator", "board": self.board, "seed": self.seed,
-                   "stroke_number": self.strokes_done, "outcome": result["outcome"],
+                   "stroke_number": self.strokes_done, "stroke_seed": stroke_seed(self.seed, stroke_index),
+                   "outcome": result["outcome"],
                    "chips_mass_true_g": result["chips_mass_g"], "engaged_fraction": result["engaged_fraction"],
                    "mean_depth_mm": result["mean_depth_mm"], "stalled": result["stalled"],
                    "aborted": None if not aborted else final.trajectory_state.name.lower(),

@@ -347,9 +347,10 @@ class PlaningSession:
         s = self.strokes[-1]
         return StrokeOutcome(s.episode_id, {}, s.scale_reading_g, s.details)
 
-    def report(self, out_dir: str | Path | None = None) -> SessionReport:
+    def report(self, out_dir: str | Path | None = None, provenance: dict | None = None) -> SessionReport:
         """Write the report (JSON + figures) under the data directory (reports/session-ID) or
-        ``out_dir``; works mid-session too (missing phases are empty)."""
+        ``out_dir``; works mid-session too (missing phases are empty). ``provenance``: what the
+        runner adds to the rerun record (``reproduce`` in the JSON, see :meth:`reproduce_record`)."""
         out = Path(out_dir) if out_dir is not None else self.store.data_dir / REPORTS_DIR / f"session-{self.session_id}"
         ip_rollout = self.policy.rollout()
         profiles = {"demonstration": (np.asarray(self.demonstration["t_s"]),
@@ -370,9 +371,24 @@ class PlaningSession:
                                          "force_weights_before": rnd.start_state["weights"],
                                          "force_weights_after": None if rnd.update_weights is None
                                          else rnd.update_weights.tolist()}
-                                for r, rnd in self.rounds.items()}}
+                                for r, rnd in self.rounds.items()},
+                 "reproduce": self.reproduce_record(provenance)}
         row, json_path, figures = report_module.write_report(out, self.board, self.samples(), profiles, extra)
         return SessionReport(rows=[row], figure_paths=[str(p) for p in figures], json_path=str(json_path))
+
+    def reproduce_record(self, provenance: dict | None = None) -> dict:
+        """Everything needed to rerun the session exactly: the software's versions, the seed and
+        settings, the board preset, the demonstration (episode id, file and its SHA-256) and
+        what the runner adds (``provenance``: e.g. the emulator's lockstep clock)."""
+        demo = None
+        if self.demo_episode_id is not None:
+            try:
+                row = self.store.get_episode(self.demo_episode_id)
+                demo = {"episode_id": self.demo_episode_id, "path": str(row.path), "sha256": _file_sha256(row.path)}
+            except (StoreError, OSError) as error:
+                demo = {"episode_id": self.demo_episode_id, "error": str(error)}
+        return {"versions": software_versions(), "seed": self.settings.seed, "settings": self.settings.to_dict(),
+                "board": self.board, "demonstration": demo, "session_id": self.session_id, **(provenance or {})}
 
     # --- derived state -------------------------------------------------------------
     def _request(self, index: int, awaiting: str) -> PendingStroke:
@@ -498,6 +514,47 @@ class PlaningSession:
         return next(r["created_at"] for r in self.store.list_rollouts() if r["id"] == rollout_id)
 
 
+def software_versions() -> dict:
+    """The versions a rerun needs: Python, the appliance (and its git commit when run from a
+    checkout), and the libraries that compute the numbers."""
+    import platform
+    from importlib import metadata
+
+    versions = {"python": platform.python_version(), "platform": platform.platform()}
+    for package in ("skill-appliance", "numpy", "scipy", "mujoco", "python-can"):
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            versions[package] = None
+    versions["git_commit"] = _git_commit()
+    return versions
+
+
+def _git_commit() -> str | None:
+    import subprocess
+
+    try:
+        done = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent, capture_output=True,
+                              text=True, timeout=5)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=Path(__file__).resolve().parent, capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if done.returncode != 0:
+        return None
+    return done.stdout.strip() + ("+modified" if dirty.stdout.strip() else "")
+
+
+def _file_sha256(path) -> str:
+    import hashlib
+
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def _board_name(board: str) -> str:
     if not isinstance(board, str) or not board.strip():
         raise SessionError("a session needs a board (preset A, B, C or D)")
@@ -572,4 +629,5 @@ def run_session(session: PlaningSession, runner: StrokeRunner, weight_source: We
             progress(done / session.total_strokes,
                      f"stroke {done}/{session.total_strokes} {request.phase} {request.phase_index + 1}/"
                      f"{request.phase_total}: {grams:.3f} g")
-    return session.report()
+    provenance = getattr(runner, "provenance", None)
+    return session.report(provenance=provenance() if provenance is not None else {"runner": type(runner).__name__})

@@ -21,6 +21,18 @@ reset) are calls between cycles, from the same thread.
 Nothing in the cycle logs, writes files or builds large objects: the
 datagram lands in a preallocated buffer (recvmsg_into), the command is a
 numpy view over the preallocated send buffer.
+
+Lockstep (``LinkConfig.lockstep``: the KRC is the lockstep emulator, whose
+clock advances only when it gets an answer): the link's computations follow
+cycles, never seconds. The F/T sensor is polled before the answer and its
+reply awaited, so the sample of a cycle is the wrench of that cycle's
+measurement (the emulator stands still until it is answered) and is stamped
+with that measurement's arrival; no wall-clock link loss is declared (a
+silent emulator is the appliance's failure to report, not a reason to change
+what the link commands); a trajectory whose next setpoint has not been
+streamed yet makes the link wait (``starved``) instead of stalling on the
+watchdog. Whether the link answers at all is the process loop's gate
+(drivers/fri/process.py, ``hold_clock``).
 """
 from __future__ import annotations
 
@@ -35,7 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drivers.ati.connect import FtConnection
-from drivers.ati.errors import FtError
+from drivers.ati.errors import FtError, FtTimeoutError
 from drivers.fri import codec
 from drivers.fri.codec import CMD_DTYPE, FLAGS_FOR_CONTROL, MSR_DTYPE, ControlMode, FriQuality, FriState, KrlStrategy
 from drivers.fri.handshake import KrlHandshake
@@ -76,6 +88,8 @@ _FLAGS_BY_CONTROL = [int(FLAGS_FOR_CONTROL.get(c, 0)) for c in ControlMode]
 _MOTION_MODES = (LinkMode.HOLD, LinkMode.TEACH, LinkMode.EXECUTE)
 _FORCE_STOP_MODES = (LinkMode.HOLD, LinkMode.EXECUTE)
 _COMPLIANT_STIFFNESS_N_M = 1.0  # below this a translation axis counts as free (force control)
+#: Lockstep: the F/T reply to a poll is awaited this long (wall clock); longer is a lockstep fault.
+LOCKSTEP_FT_TIMEOUT_S = 5.0
 
 
 class LinkError(RuntimeError):
@@ -124,6 +138,8 @@ class LinkConfig:
     hold_damping: tuple = DEFAULT_DAMPING
     teach_damping: tuple = DEFAULT_DAMPING
     deadline_s: float = 0.0  # answer deadline after arrival; 0: the KRC's desiredCmdSampleTime
+    lockstep: bool = False  # the KRC is a lockstep emulator: cycles, not seconds (module docstring)
+    hold_clock: bool = False  # lockstep: answer only the cycles the client grants (process.py)
     recv_timeout_s: float = 0.005  # how often an idle link checks for link loss and controls
     kernel_timestamps: bool = True  # latency from the kernel's arrival stamp (SO_TIMESTAMPNS)
     rcvbuf_bytes: int = 0  # 0: the system default
@@ -213,6 +229,7 @@ class FriLink:
         self.control = ControlMode.OTHER
         self.power = 0
         self.last_latency_s = 0.0
+        self.lockstep_fault = ""  # lockstep: why a cycle could not be computed as it must (reported, not hidden)
 
     # -- setup -----------------------------------------------------------
     def _open_socket(self, config: LinkConfig) -> socket.socket:
@@ -350,7 +367,9 @@ class FriLink:
         return True
 
     def check_link_loss(self, now_s: float) -> bool:
-        """Declare the link lost after link_loss_timeout_s without a measurement."""
+        """Declare the link lost after link_loss_timeout_s without a measurement (never in lockstep)."""
+        if self.config.lockstep:
+            return False
         if (
             not self.link_lost
             and self._last_arrival > 0.0
@@ -425,6 +444,8 @@ class FriLink:
         else:
             self._mirror(mode)
             self._c_flags[...] = _FLAGS_BY_CONTROL[control] if control < len(_FLAGS_BY_CONTROL) else 0
+        lockstep_ft = self._ft is not None and self.config.lockstep
+        ft_sample = self._poll_ft_lockstep(arrival) if lockstep_ft else None
         try:
             self._sock.sendto(self._tx, addr)
         except OSError:
@@ -439,7 +460,8 @@ class FriLink:
             deadline = float(self._msr["desired_cmd_sample_time"]) or 0.001
         self.stats.record_cycle(latency, quality, deadline)
         flags |= self._sticky_flags
-        ft_sample = self._poll_ft() if self._ft is not None else None
+        if self._ft is not None and not lockstep_ft:
+            ft_sample = self._poll_ft()  # after the answer, so the sensor never delays it
         if self.sample_ring is not None:
             self._publish(krc_seq, arrival, latency, flags, ft_sample)
         self.cycle += 1
@@ -559,6 +581,39 @@ class FriLink:
         offset_task = rotation.T @ (self._m_msr_cart.reshape(3, 4)[:, 3] - f[:, 3])
         offset_task[~compliant] = 0.0
         f[:, 3] += rotation @ offset_task
+
+    @property
+    def krc_clock_s(self) -> float:
+        """The KRC's clock (s): measurement cycles counted (lost ones included) times the cycle."""
+        return self._krc_clock_s
+
+    @property
+    def krc_cycle_s(self) -> float:
+        """The cycle the last measurement states (desiredMsrSampleTime, s; 0 before the first)."""
+        return float(_SAMPLE_TIME.unpack_from(self._rx, 148)[0]) if self.cycle else 0.0
+
+    @property
+    def starved(self) -> bool:
+        """A trajectory runs whose next setpoint is not in the ring yet (lockstep waits for it)."""
+        ex = self._execute
+        return (self.mode == LinkMode.EXECUTE and ex is not None and ex.state == ExecuteState.RUNNING
+                and ex.index + 1 < ex.count and ex.cursor + 1 >= ex.ring.write_count)
+
+    def _poll_ft_lockstep(self, arrival: float):
+        """Lockstep: poll and wait for the reply before answering, so the sample is the wrench of
+        this cycle's measurement; stamped with its arrival. A silent sensor is a lockstep fault."""
+        try:
+            sample = self._ft.read(LOCKSTEP_FT_TIMEOUT_S)
+        except FtTimeoutError:
+            self.stats.count(Counter.FT_MISSING)
+            self.lockstep_fault = (f"the F/T sensor did not answer a lockstep poll within "
+                                   f"{LOCKSTEP_FT_TIMEOUT_S:g} s (cycle {self.cycle})")
+            return None
+        except (FtError, OSError):
+            self.stats.count(Counter.FT_ERRORS)
+            return None
+        sample.t_host_s = arrival
+        return sample
 
     def _poll_ft(self):
         """The F/T reply to last cycle's poll (or None), then the next poll.

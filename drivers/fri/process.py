@@ -18,6 +18,22 @@ stderr at start, outside the cycle) when it did not.
 
 The rings are single-writer: one LinkClient writes setpoints and controls.
 Any number of processes may read samples and status.
+
+The lockstep clock (``LinkConfig.hold_clock``, with a lockstep emulator): the
+emulator advances one cycle per answer, so whoever decides when the link
+answers owns the emulator's clock. A link that holds the clock answers only
+the cycles its client grants (``LinkClient.run_cycles``: so many cycles, or
+fewer when an awaited event happens first: the KRC entering CMD, the
+trajectory ending, the mode changing by itself); between grants it leaves
+the next measurement unread, and the emulator waits. The client's waits
+(``wait_until``, ``wait_commanding``, ``run_for_s``) grant cycles, so
+emulator time passes only while the appliance waits for it and stands still
+while its Python decides: a trajectory starts, a recording begins, a mode
+changes at a cycle fixed by what came before, never by the host's
+scheduling. Timeouts of those waits count emulator seconds; the one
+wall-clock bound (``LOCKSTEP_STALL_S`` without progress) is a failure with a
+message. Without ``hold_clock`` the link answers every measurement (real
+time, or a free-running lockstep for the panel).
 """
 from __future__ import annotations
 
@@ -50,6 +66,21 @@ class ControlOp(enum.IntEnum):
     RESET = 4
     SHUTDOWN = 5
     RESET_STATS = 6
+    GRANT = 7  # hold_clock: answer ``count`` more cycles, or until an event of ``mode`` (GateEvent bits)
+
+
+class GateEvent(enum.IntFlag):
+    """Events that end a lockstep grant early (the link pauses after the cycle they happen in)."""
+
+    COMMANDING = 1  # the KRC entered CMD (status.commanding became true)
+    TRAJECTORY_END = 2  # the trajectory left RUNNING
+    MODE_CHANGE = 4  # the link's mode changed by itself (e-stop, force stop, trajectory end, fault)
+
+
+#: hold_clock: a grant that makes no progress for this long (wall clock) is a failure.
+LOCKSTEP_STALL_S = 60.0
+WAIT_GRANT_CYCLES = 10  # hold_clock: wait_until looks at its condition this often (cycles)
+_GATE_IDLE_S = 0.0002  # a paused link looks at its control ring this often
 
 
 CONTROL_DTYPE = np.dtype(
@@ -88,6 +119,11 @@ STATUS_DTYPE = np.dtype(
         ("control_ack_seq", "<u8"),
         ("control_result", "u1"),  # ControlResult of control_ack_seq
         ("error", "S240"),  # why the link stopped or could not start
+        ("gate_held", "u1"),  # 1: the link answers only granted cycles (hold_clock)
+        ("gate_done_seq", "<u8"),  # the control seq of the last grant used up (the link paused)
+        ("krc_clock_s", "<f8"),  # the link's KRC clock: cycles counted times the KRC's cycle (s)
+        ("krc_cycle_s", "<f8"),  # the KRC's cycle as its last measurement states it (s)
+        ("lockstep_fault", "S160"),  # lockstep: why a cycle could not be computed as it must
         ("ft_connected", "u1"),  # 1 when the configured F/T sensor answered at start
         ("ft_serial", "S16"),
         ("ft_error", "S160"),  # why the F/T sensor is not polled
@@ -142,14 +178,51 @@ class _LinkLoop:
         self.status = status
         self.control_cursor = control.write_count
         self.shutdown = False
+        self.held = bool(link.config.lockstep and link.config.hold_clock)
+        self.grant_until = 0  # hold_clock: answer while link.cycle < grant_until
+        self.grant_seq = 0
+        self.grant_events = 0
+        self.grant_mode = link.mode
+        self.grant_commanding = False
+        self.grant_running = False
+        self._fault_reported = ""
 
     def run(self) -> None:
         link = self.link
         while not self.shutdown:
-            link.poll()
+            if not self.held:
+                link.poll()
+            elif link.cycle < self.grant_until and not link.starved:
+                if link.poll() and self.grant_events:
+                    self._check_events()
+            else:
+                if self.grant_seq and link.cycle >= self.grant_until:
+                    self.status["gate_done_seq"] = self.grant_seq
+                time.sleep(_GATE_IDLE_S)
             if self.control.write_count != self.control_cursor:
                 self._apply_controls()
             self._update_status()
+
+    def _check_events(self) -> None:
+        """End the grant after this cycle if an awaited event happened in it (edges, not levels:
+        what already held when the grant began does not end it)."""
+        link, events = self.link, self.grant_events
+        if ((events & GateEvent.COMMANDING and link.commanding and not self.grant_commanding)
+                or (events & GateEvent.TRAJECTORY_END and self.grant_running
+                    and link.trajectory_state != TrajectoryState.RUNNING)
+                or (events & GateEvent.MODE_CHANGE and link.mode != self.grant_mode)):
+            self.grant_until = link.cycle
+
+    def _grant(self, seq: int, cycles: int, events: int) -> ControlResult:
+        if not self.held:
+            return ControlResult.BAD_MODE
+        self.grant_until = self.link.cycle + cycles
+        self.grant_seq = seq
+        self.grant_events = events
+        self.grant_mode = self.link.mode
+        self.grant_commanding = self.link.commanding
+        self.grant_running = self.link.trajectory_state == TrajectoryState.RUNNING
+        return ControlResult.OK
 
     def _apply_controls(self) -> None:
         ring = self.control
@@ -168,6 +241,8 @@ class _LinkLoop:
             elif op == ControlOp.RESET_STATS:
                 link.stats.reset()
                 result = ControlResult.OK
+            elif op == ControlOp.GRANT:
+                result = self._grant(int(rec["seq"]), int(rec["count"]), int(rec["mode"]))
             elif op == ControlOp.SHUTDOWN:
                 result = ControlResult.OK
                 self.shutdown = True
@@ -194,6 +269,11 @@ class _LinkLoop:
         s["cycles"] = link.cycle
         s["msr_cart_pos"] = link.msr_cart_pos
         s["heartbeat_s"] = time.monotonic()
+        s["krc_clock_s"] = link.krc_clock_s
+        s["krc_cycle_s"] = link.krc_cycle_s
+        if link.lockstep_fault != self._fault_reported:  # rare: strings only on change
+            self._fault_reported = link.lockstep_fault
+            s["lockstep_fault"] = link.lockstep_fault.encode()[:160]
 
 
 def _open_ft_sensor(config: LinkConfig, status):
@@ -242,6 +322,7 @@ def _link_process_main(config: LinkConfig, handle: LinkHandle, rt_priority: int 
         return
     status["port"] = link.address[1]
     loop = _LinkLoop(link, control, status)
+    status["gate_held"] = loop.held
     loop._update_status()
     # Nothing in the cycle builds reference cycles; a collection would only add jitter.
     gc.collect()
@@ -373,6 +454,8 @@ class LinkStatus:
     ft_serial: str
     ft_error: str
     stats: dict
+    krc_clock_s: float = 0.0  # the link's count of KRC cycles times the cycle (s): the emulator's clock in lockstep
+    lockstep_fault: str = ""
 
 
 class LinkClient:
@@ -400,6 +483,10 @@ class LinkClient:
 
     # -- commands ------------------------------------------------------------
     def _send(self, op: ControlOp, wait_s: float = 1.0, **fields) -> ControlResult:
+        return self._send_seq(op, wait_s, **fields)[0]
+
+    def _send_seq(self, op: ControlOp, wait_s: float = 1.0, **fields) -> tuple[ControlResult, int]:
+        """Push one control record and wait up to ``wait_s`` for its acknowledgement; (result, seq)."""
         with self._lock:
             self._seq += 1
             rec = np.zeros((), CONTROL_DTYPE)
@@ -413,11 +500,11 @@ class LinkClient:
         deadline = time.monotonic() + wait_s
         while wait_s > 0:
             if int(status["control_ack_seq"]) >= seq:
-                return ControlResult(int(status["control_result"]))
+                return ControlResult(int(status["control_result"])), seq
             if time.monotonic() > deadline:
                 raise LinkCommandError(f"the link did not acknowledge {op.name.lower()} within {wait_s} s")
             time.sleep(0.0005)
-        return ControlResult.OK
+        return ControlResult.OK, seq
 
     def _require_ok(self, result: ControlResult, what: str) -> None:
         if result != ControlResult.OK:
@@ -533,10 +620,58 @@ class LinkClient:
             ft_serial=s["ft_serial"].decode(errors="replace"),
             ft_error=s["ft_error"].decode(errors="replace"),
             stats=summarize(s["stats"]),
+            krc_clock_s=float(s["krc_clock_s"]),
+            lockstep_fault=s["lockstep_fault"].decode(errors="replace"),
         )
 
+    # -- the lockstep clock (hold_clock) ------------------------------------------
+    @property
+    def clock_held(self) -> bool:
+        """True when the link answers only the cycles this client grants (module docstring)."""
+        return bool(self._status_ring.records[0]["gate_held"])
+
+    @property
+    def cycle_s(self) -> float:
+        """The KRC's cycle (s) as its measurements state it (1 ms before the first one)."""
+        return float(self._status_ring.records[0]["krc_cycle_s"]) or 0.001
+
+    def run_cycles(self, cycles: int, until: GateEvent = GateEvent(0), what: str = "the emulator") -> LinkStatus:
+        """hold_clock: let the emulator run ``cycles`` cycles, fewer when an event of ``until``
+        happens first; returns the status once the link paused again. LinkCommandError when
+        the link makes no progress for LOCKSTEP_STALL_S (wall clock) or reports a lockstep fault."""
+        if not self.clock_held:
+            raise LinkCommandError("run_cycles needs a link that holds the lockstep clock (hold_clock)")
+        result, seq = self._send_seq(ControlOp.GRANT, 1.0, count=max(0, int(cycles)), mode=int(until))
+        self._require_ok(result, "run_cycles")
+        status = self._status_ring.records[0]
+        progress = (int(status["cycles"]), int(status["setpoint_cursor"]))
+        stalled_since = time.monotonic()
+        while int(status["gate_done_seq"]) < seq:
+            fault = bytes(status["lockstep_fault"]).rstrip(b"\0")
+            if fault:
+                raise LinkCommandError(f"lockstep: {fault.decode(errors='replace')}")
+            now = time.monotonic()
+            seen = (int(status["cycles"]), int(status["setpoint_cursor"]))
+            if seen != progress:
+                progress, stalled_since = seen, now
+            elif now - stalled_since > LOCKSTEP_STALL_S:
+                raise LinkCommandError(
+                    f"lockstep: no cycle for {LOCKSTEP_STALL_S:.0f} s while running {what} (the emulator "
+                    f"stopped sending measurements, or a trajectory waits for setpoints that never came)")
+            time.sleep(0.0002)
+        return self.status()
+
+    def run_for_s(self, seconds: float, until: GateEvent = GateEvent(0), what: str = "the emulator") -> LinkStatus:
+        """hold_clock: ``run_cycles`` for ``seconds`` of emulator time (rounded to whole cycles)."""
+        return self.run_cycles(int(round(seconds / self.cycle_s)), until, what)
+
     def wait_until(self, predicate, timeout_s: float, what: str = "condition") -> LinkStatus:
-        """Poll status() until predicate(status) holds; LinkCommandError on timeout."""
+        """Poll status() until predicate(status) holds; LinkCommandError on timeout. With the
+        lockstep clock held, the emulator runs in grants of WAIT_GRANT_CYCLES (a grant ends
+        early when the KRC enters CMD, the trajectory ends or the mode changes) and
+        ``timeout_s`` counts emulator seconds."""
+        if self.clock_held:
+            return self._wait_until_held(predicate, timeout_s, what)
         deadline = time.monotonic() + timeout_s
         while True:
             st = self.status()
@@ -546,6 +681,17 @@ class LinkClient:
                 raise LinkCommandError(f"timed out after {timeout_s} s waiting for {what} (mode {st.mode.name}, "
                                        f"FRI state {st.fri_state}, quality {st.quality})")
             time.sleep(0.002)
+
+    def _wait_until_held(self, predicate, timeout_s: float, what: str) -> LinkStatus:
+        st = self.status()
+        began = st.krc_clock_s
+        events = GateEvent.COMMANDING | GateEvent.TRAJECTORY_END | GateEvent.MODE_CHANGE
+        while not predicate(st):
+            if st.krc_clock_s - began >= timeout_s:
+                raise LinkCommandError(f"timed out after {timeout_s} s of emulator time waiting for {what} (mode "
+                                       f"{st.mode.name}, FRI state {st.fri_state}, quality {st.quality})")
+            st = self.run_cycles(WAIT_GRANT_CYCLES, events, what)
+        return st
 
     def wait_commanding(self, timeout_s: float = 5.0) -> LinkStatus:
         return self.wait_until(lambda st: st.commanding, timeout_s, "the KRC to enter CMD")

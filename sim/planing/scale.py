@@ -2,8 +2,11 @@
 
 A reading is the chips mass plus Gaussian noise (``noise_g``, one standard
 deviation), rounded to the scale's resolution and never below zero, as a
-0.01 g laboratory balance shows it. Each reading is a new draw from the
-scale's own seeded generator, so a session is reproducible given the seed.
+0.01 g laboratory balance shows it. The noise is drawn once per load, when
+it is placed (a balance shows one settled value for what lies on its pan),
+from the scale's own seeded generator or from the seed given with the load
+(the emulator gives each stroke's chips the stroke's seed), so however often
+a reading is asked for, a session is reproducible given its seeds.
 """
 from __future__ import annotations
 
@@ -30,23 +33,27 @@ class EmulatedScale:
         self.capacity_g = float(capacity_g)
         self._rng = np.random.default_rng(seed)
         self._load_g: float | None = None
+        self._settled_g = 0.0  # the load plus its noise, drawn when it was placed
         self.last_reading_g: float | None = None
 
-    def place(self, chips: StrokeResult | float) -> None:
-        """Put the chips of a stroke (its ``StrokeResult`` or a mass in grams) on the pan."""
+    def place(self, chips: StrokeResult | float, noise_seed=None) -> None:
+        """Put the chips of a stroke (its ``StrokeResult`` or a mass in grams) on the pan;
+        ``noise_seed`` (anything numpy's default_rng takes) draws the reading's noise
+        instead of the scale's own generator."""
         mass = chips.chips_mass_g if isinstance(chips, StrokeResult) else float(chips)
         if not math.isfinite(mass) or mass < 0.0:
             raise PlaningInputError(f"chips mass must be finite and >= 0 g, got {mass!r}")
         if mass > self.capacity_g:
             raise PlaningInputError(f"{mass:.2f} g exceeds the scale's capacity of {self.capacity_g:g} g")
         self._load_g = mass
+        rng = self._rng if noise_seed is None else np.random.default_rng(noise_seed)
+        self._settled_g = mass + self.noise_g * float(rng.standard_normal())
 
     def read_g(self) -> float:
-        """One reading (g) of what lies on the pan; PlaningInputError if nothing was placed."""
+        """The reading (g) of what lies on the pan; PlaningInputError if nothing was placed."""
         if self._load_g is None:
             raise PlaningInputError("nothing on the scale: place the chips of a stroke first")
-        noisy = self._load_g + self.noise_g * float(self._rng.standard_normal())
-        steps = round(max(noisy, 0.0) / self.resolution_g)
+        steps = round(max(self._settled_g, 0.0) / self.resolution_g)
         # Round the step count, then format through the resolution's decimals so
         # 0.29 stays 0.29 rather than 0.29000000000000004.
         decimals = max(0, -math.floor(math.log10(self.resolution_g)) + 1)

@@ -20,6 +20,7 @@ from drivers.fri.codec import (
 from drivers.fri.handshake import KrlHandshake
 from sim.control import EmulatorControl, EmulatorControlError
 from sim.emulator import EmulatorConfig, EmulatorProcess
+from sim.faults import FaultConfig
 from sim.krc import KrcConfig, KrcError
 from sim.krc_quality import GradeThresholds, QualityConfig
 
@@ -39,9 +40,9 @@ def tolerant_krc(**kw) -> KrcConfig:
 class MiniRemote:
     """The remote side of FRI reduced to its duties: answer, mirror, fitting flags, handshake."""
 
-    def __init__(self):
+    def __init__(self, port: int = 0):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
+        self.sock.bind(("127.0.0.1", port))
         self.sock.settimeout(2.0)
         self.cmd = new_command()
         self.seq = 0
@@ -57,6 +58,11 @@ class MiniRemote:
         assert len(data) == MSR_SIZE
         msr = decode_measurement(data)
         self.received += 1
+        self.sock.sendto(self.answer(msr), addr)
+        return msr
+
+    def answer(self, msr) -> bytes:
+        """The command answering ``msr``."""
         c = self.cmd
         self.seq = next_seq(self.seq)
         c["send_seq"] = self.seq
@@ -65,8 +71,7 @@ class MiniRemote:
         c["cmd_flags"] = int(FLAGS_FOR_CONTROL[ControlMode(int(msr["control"]))])
         if self.edit:
             self.edit(msr, c)
-        self.sock.sendto(encode(c), addr)
-        return msr
+        return encode(c)
 
     def run_until(self, predicate, timeout_s=3.0):
         deadline = time.monotonic() + timeout_s
@@ -235,11 +240,53 @@ def test_lockstep_runs_faster_than_real_time(remote):
         emu.stop()
 
 
-def test_lockstep_timeout_carries_on_after_a_lost_answer(remote):
-    emu = start_emulator(remote, lockstep=True, lockstep_timeout_s=0.01)
+def test_lockstep_waits_for_the_answer_however_long_it_takes(remote):
+    """Emulator time stands still until the measurement is answered: no timeout, no miss, no step."""
+    emu = start_emulator(remote, lockstep=True)
     try:
         remote.answer_one()
-        data = remote.sock.recv(4096)  # not answered: the emulator must not stall
+        first = decode_measurement(remote.sock.recv(4096))  # not answered
+        remote.sock.settimeout(0.3)
+        with pytest.raises(socket.timeout):
+            remote.sock.recv(4096)  # nothing new while we think
+        remote.sock.settimeout(2.0)
+        with EmulatorControl(port=emu.control_address[1]) as control:
+            assert control.truth()["sim_time_s"] == pytest.approx(float(first["timestamp"]), abs=1e-6)
+        remote.sock.sendto(remote.answer(first), emu.fri_address)
+        nxt = remote.answer_one()
+        assert int(nxt["send_seq"]) == next_seq(int(first["send_seq"]))
+        assert float(nxt["timestamp"]) == pytest.approx(float(first["timestamp"]) + 0.001, abs=1e-6)
+    finally:
+        emu.stop()
+    assert emu.final_stats["lockstep_timeouts"] == 0 and emu.final_stats["link"]["miss_counter"] == 0
+
+
+def test_lockstep_sends_again_a_measurement_nobody_received():
+    """Before the remote listens (ICMP port unreachable) the first measurement is repeated, still cycle 0."""
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()  # nobody listens on the port yet
+    config = EmulatorConfig(remote=("127.0.0.1", port), control_port=0, lockstep=True, krc=tolerant_krc())
+    emu = EmulatorProcess(config, start_method="fork").start()
+    try:
+        time.sleep(0.3)
+        late = MiniRemote(port=port)
+        first = late.answer_one()
+        second = late.answer_one()
+        assert int(second["send_seq"]) == next_seq(int(first["send_seq"]))
+        late.sock.close()
+    finally:
+        emu.stop()
+    assert emu.final_stats["cycles"] <= 4  # the emulator did not run on while nobody listened
+
+
+def test_lockstep_with_fault_injection_carries_on_after_a_lost_answer(remote):
+    emu = start_emulator(remote, lockstep=True, lockstep_timeout_s=0.01,
+                         msr_faults=FaultConfig(delay_ms=0.1))
+    try:
+        remote.answer_one()
+        data = remote.sock.recv(4096)  # not answered: a lossy path must not stall the emulator
         t0 = time.monotonic()
         nxt = decode_measurement(remote.sock.recv(4096))
         assert time.monotonic() - t0 < 0.5

@@ -2,7 +2,8 @@
 PlaningEmulation stepped directly (teach mode: zero stiffness, gravity compensation), no sockets.
 
 ``call`` serves the same ops as sim/emulator.py and then runs ``steps_per_call`` physics steps, so the
-ScriptedDemonstrator sees a fixed simulated update spacing (or a very coarse one, to test robustness).
+ScriptedDemonstrator sees a fixed simulated spacing of its looks at the hand (or a very coarse one);
+``run_for_s`` is what an appliance holding the lockstep clock gives it (``wait_for_s``).
 """
 import numpy as np
 
@@ -39,11 +40,18 @@ class PhysicsBench:
             return handle_planing_request(self.planing, op, args)
         if op == "hand_set":
             self.hand.set(args)
+        elif op == "hand_programme":
+            self.hand.run_programme(args)
         elif op != "hand_state":
             raise ValueError(f"the bench does not serve {op!r}")
-        self.step(self.steps_per_call)
+        if self.hand.engaged:  # time passes while the demonstrator waits for its programme
+            self.step(self.steps_per_call)
         return {"sim_time_s": self.time_s, "tcp_pose": self.physics.tcp_pose().tolist(),
-                "contact_normal_force_n": self.physics.contact_normal_force_n()}
+                "contact_normal_force_n": self.physics.contact_normal_force_n(),
+                "programme": self.hand.programme_state()}
+
+    def run_for_s(self, seconds: float) -> None:
+        self.step(int(round(seconds / 0.001)))
 
     def clear_push(self) -> None:
         self.physics.clear_external_wrench()

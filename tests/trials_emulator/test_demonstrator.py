@@ -1,5 +1,6 @@
 """The virtual demonstrator on the real physics (in-process bench): a planing-like stroke along the grain,
-the knob-to-handle hand-over, human variability, robustness to a slow planner, refusal of bad hand commands."""
+the knob-to-handle hand-over, human variability, the same stroke however often the planner looks, refusal of
+bad hand commands."""
 import numpy as np
 import pytest
 
@@ -18,7 +19,7 @@ def stroke_log(bench, summary):
 @pytest.fixture(scope="module")
 def demo_b():
     bench = PhysicsBench(steps_per_call=5)
-    return bench, ScriptedDemonstrator(bench, "B", seed=1).run()
+    return bench, ScriptedDemonstrator(bench, "B", seed=1, wait_for_s=bench.run_for_s).run()
 
 
 def test_the_demonstration_is_a_planing_stroke_along_the_grain(demo_b):
@@ -44,13 +45,16 @@ def test_the_hand_lets_go_after_the_demonstration(demo_b):
     assert not bench.hand.engaged
 
 
-def test_a_slow_planner_gives_the_same_stroke():
-    bench = PhysicsBench(steps_per_call=150)  # 150 ms of simulated time between the planner's updates
-    summary = ScriptedDemonstrator(bench, "B", seed=1).run()
-    log = stroke_log(bench, summary)
-    assert 20.0 <= log[:, 3].max() <= 45.0
-    assert 0.1 <= summary["stroke"]["chips_mass_g"] <= 1.5
-    assert summary["max_update_sim_s"] >= 0.15
+def test_the_stroke_is_the_same_bit_for_bit_however_often_the_planner_looks(demo_b):
+    """The hand runs the programme on the simulated clock: a planner looking every 150 ms (polling)
+    instead of waiting for the programme's end gets the identical stroke."""
+    bench, summary = demo_b
+    slow = PhysicsBench(steps_per_call=150)
+    again = ScriptedDemonstrator(slow, "B", seed=1).run()
+    assert again["stroke"] == summary["stroke"]
+    assert again["peak_contact_force_n"] == summary["peak_contact_force_n"]
+    n = len(stroke_log(bench, summary))
+    np.testing.assert_array_equal(stroke_log(slow, again)[:n], stroke_log(bench, summary))
 
 
 def test_seeds_vary_the_stroke_like_a_person():
@@ -82,8 +86,15 @@ def test_bad_hand_commands_are_refused():
         hand.set({**good, "velocity_m_s": [0, float("nan"), 0]})
     with pytest.raises(HandCommandError, match="press_n >= 0"):
         hand.set({**good, "press_n": -5})
+    move = {"kind": "move", "duration_s": 1.0, "offset_m": [0, 0, 0.1], "stiffness_n_m": [1, 1, 1]}
+    with pytest.raises(HandCommandError, match="non-empty list"):
+        hand.run_programme({"phases": []})
     with pytest.raises(HandCommandError, match="positive duration_s"):
-        hand.set({**good, "segment": {"t0_s": 0, "duration_s": 0, "start_m": [0, 0, 0], "offset_m": [0, 0, 0]}})
+        hand.run_programme({"phases": [{**move, "duration_s": 0}]})
+    with pytest.raises(HandCommandError, match="kind must be"):
+        hand.run_programme({"phases": [{**move, "kind": "dance"}]})
     with pytest.raises(HandCommandError, match="peak_n"):
-        hand.set({**good, "press_programme": {"t0_s": 0, "duration_s": 1}})
+        hand.run_programme({"phases": [{**move, "kind": "stroke"}]})
+    with pytest.raises(HandCommandError, match="'up' must not be zero"):
+        hand.run_programme({"phases": [move], "up": [0, 0, 0]})
     assert not hand.engaged

@@ -53,8 +53,8 @@ def test_the_taught_demonstration_has_a_planing_force_profile_along_the_grain(ap
     stroke = samples[(t >= summary["stroke_start_sim_s"]) & (t <= summary["stroke_end_sim_s"])]
     demo = rollout_from_samples(stroke)
     assert 1.0 <= demo["t_s"][-1] <= 2.0
-    # the lockstep emulator serves the planner's requests every cycle (it once got 17 in a demonstration)
-    assert summary["updates"] > 300
+    # the hand ran the whole programme on the emulator's clock and let go at its end
+    assert summary["programme_end_sim_s"] > summary["stroke_end_sim_s"] > summary["stroke_start_sim_s"]
     # the pressing force as the emulator's cutting model saw it (contact less the blade's pull-in)
     assert 20.0 <= summary["stroke"]["peak_normal_force_n"] <= 45.0
     assert 20.0 <= summary["peak_contact_force_n"] <= 45.0
