@@ -1,14 +1,23 @@
 """Benchmark of the emulated KRC: send jitter in real time, lockstep throughput.
 
-    .venv/bin/python bench/bench_emulator.py [--seconds 10]
+    .venv/bin/python bench/bench_emulator.py [--seconds 10] [--full-path-only]
 
-The emulator runs in its own process (as under `appliance serve`); this
-process is a minimal FRI remote that answers every measurement at once,
-mirroring the current command. Prints ``BENCH <name> <value> <unit>`` lines.
+The emulator runs in its own process (as under `appliance serve`). Two remotes:
+a minimal FRI remote in this process that answers every measurement at once,
+mirroring the current command; and the full path the appliance uses: the
+real link process (drivers/fri/process.py) in lockstep, holding the arm in
+Cartesian impedance and polling the emulated F/T sensor over socketcand
+every cycle. The full path is timed by the wall clock and by the CPU time of
+the emulator and link processes (utime + stime from /proc): on a shared host
+the wall-clock factor says more about the other load than about the code;
+``emulator_lockstep_full_path_cpu_realtime_factor`` (simulated seconds per
+CPU second of both processes together, i.e. on one core) does not.
+Prints ``BENCH <name> <value> <unit>`` lines.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import socket
 import time
 from time import perf_counter
@@ -68,6 +77,55 @@ def run_emulator(lockstep: bool, seconds: float) -> tuple[dict, dict, int]:
     return before, after, answered
 
 
+def process_cpu_s(pid: int) -> float:
+    """utime + stime (s) of a process, from /proc (Linux)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def full_path(seconds: float) -> dict:
+    """The lockstep emulator against the real link process with the F/T sensor: cycles, wall and CPU seconds."""
+    from appliance.service import free_udp_port
+    from drivers.ati.connect import FtConnection
+    from drivers.fri.link import LinkConfig
+    from drivers.fri.process import LinkProcess
+    from drivers.types import LinkMode
+
+    port = free_udp_port()
+    emu = EmulatorProcess(EmulatorConfig(remote=("127.0.0.1", port), control_port=0, lockstep=True)).start()
+    try:
+        ft = FtConnection(protocol="netcanoem", interface="socketcand", channel="can0", host="127.0.0.1",
+                          port=emu.ft_address[1], calibration="SI-580-20")
+        with LinkProcess(LinkConfig(listen_port=port, lockstep=True, ft=ft), rt_priority=None) as link:
+            client = link.client()
+            client.set_mode(LinkMode.HOLD)
+            client.wait_commanding(60.0)
+            time.sleep(1.0)  # warm-up
+            cycles0, wall0 = client.status().cycles, perf_counter()
+            cpu0 = process_cpu_s(emu._process.pid), process_cpu_s(link.pid)
+            time.sleep(seconds)
+            cycles1, wall1 = client.status().cycles, perf_counter()
+            cpu1 = process_cpu_s(emu._process.pid), process_cpu_s(link.pid)
+            ft_missing = client.status().stats["ft_missing"]
+    finally:
+        emu.stop()
+    cycles = cycles1 - cycles0
+    return {"cycles": cycles, "wall_s": wall1 - wall0, "emulator_cpu_s": cpu1[0] - cpu0[0],
+            "link_cpu_s": cpu1[1] - cpu0[1], "ft_missing": ft_missing}
+
+
+def print_full_path(seconds: float) -> None:
+    r = full_path(seconds)
+    n, sim_s = r["cycles"], r["cycles"] * 0.001
+    cpu = r["emulator_cpu_s"] + r["link_cpu_s"]
+    print(f"BENCH emulator_lockstep_full_path_realtime_factor {sim_s / r['wall_s']:.2f} x")
+    print(f"BENCH emulator_lockstep_full_path_cpu_realtime_factor {sim_s / cpu:.2f} x")
+    print(f"BENCH emulator_lockstep_full_path_emulator_cpu_per_cycle {r['emulator_cpu_s'] / n * 1e6:.1f} us")
+    print(f"BENCH emulator_lockstep_full_path_link_cpu_per_cycle {r['link_cpu_s'] / n * 1e6:.1f} us")
+    print(f"BENCH emulator_lockstep_full_path_ft_missing {r['ft_missing']} samples")
+
+
 def physics_alone(seconds: float) -> float:
     """KRC cycles (physics step + measurement fill + grading) per wall second, no sockets."""
     krc = Krc(ArmPhysics(scene="planing"))
@@ -83,7 +141,11 @@ def physics_alone(seconds: float) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="length of each timed run")
+    parser.add_argument("--full-path-only", action="store_true", help="only the lockstep run with the link process")
     args = parser.parse_args()
+    if args.full_path_only:
+        print_full_path(args.seconds)
+        return
 
     before, rt, _ = run_emulator(lockstep=False, seconds=args.seconds)
     jitter = rt["send_jitter"]  # the last 65536 cycles, warm-up included
@@ -103,6 +165,8 @@ def main() -> None:
     print(f"BENCH emulator_lockstep_cycles_per_s {cycles / args.seconds:.1f} cycles/s")
     print(f"BENCH emulator_lockstep_realtime_factor {cycles * 0.001 / args.seconds:.2f} x")
     print(f"BENCH emulator_lockstep_timeouts {ls['lockstep_timeouts'] - before['lockstep_timeouts']} cycles")
+
+    print_full_path(args.seconds)
 
     rate = physics_alone(min(args.seconds, 5.0))
     print(f"BENCH emulator_krc_cycle_realtime_factor {rate / 1000.0:.2f} x")  # 1 ms simulated per cycle

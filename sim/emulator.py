@@ -21,8 +21,12 @@ by nature: which cycle a command, an F/T poll or a control request lands in
 depends on the host's scheduling.
 
 Lockstep: emulator time is the only clock of everything the emulator
-computes. The next measurement goes out as soon as the command to the
-previous one arrived, and not before: however long the remote takes (a link
+computes. The cycle is pipelined like the real-time one: right after
+measurement k goes out the physics steps to k+1 with the newest command (the
+answer to k-1), while the remote computes its answer to k, which takes
+effect one cycle after it arrived; the step reads no socket, so the pairing
+is fixed. Measurement k+1 goes out as soon as the answer to k arrived, and
+not before: however long the remote takes (a link
 holding the clock while the appliance decides, a loaded host), the emulator
 waits without a timeout, steps nothing and counts no miss; the link quality
 is graded on the emulator's clock (every answer arrives "at once"). A
@@ -97,7 +101,9 @@ class EmulatorConfig:
     scene: str = "planing"
     lockstep: bool = False
     lockstep_timeout_s: float = 0.05  # only with fault injection on: a lost datagram must not stall the cycle
-    lockstep_spin_s: float = 0.001  # poll for the answer this long before sleeping in select()
+    # poll for the answer this long before sleeping in select(); 0: a shared host needs the core more
+    # than the answer needs the microseconds a wake-up costs (bench/bench_emulator.py, CPU factor)
+    lockstep_spin_s: float = 0.0
     control_port: int | None = DEFAULT_CONTROL_PORT  # None: no control channel; 0: any free
     ft_port: int | None = 0  # emulated ATI NETCANOEM behind socketcand on 127.0.0.1; None: no sensor
     ft_seed: int = 0  # the emulated sensor's noise
@@ -237,6 +243,7 @@ class Emulator:
             # a measurement sent before the link listens must be sent again (same cycle)
             self.fri_sock.setsockopt(socket.IPPROTO_IP, _IP_RECVERR, 1)
         self._refused = False  # lockstep: the last measurement found no listener
+        self._sent_sim_s = 0.0  # lockstep: the emulator time of the last measurement sent (its clock for grading)
         self._ancbufsize = socket.CMSG_SPACE(_TIMESPEC.size)
         self._wall_minus_perf_s = time.time() - perf_counter()
         self.control = None
@@ -247,6 +254,7 @@ class Emulator:
                 self.fri_sock.close()
                 raise
         self._ft_truth = self.physics.sensor_wrench() if config.ft_port is not None else None
+        self._ft_next = self._ft_truth  # the wrench of the measurement about to be sent
         self.ft_server = None
         if config.ft_port is not None:
             try:
@@ -329,7 +337,7 @@ class Emulator:
             self._send_now(wire)
 
     def _deliver_command(self, data: bytes) -> None:
-        self.krc.on_datagram(data, self.krc.sim_time_s if self.config.lockstep else perf_counter())
+        self.krc.on_datagram(data, self._sent_sim_s if self.config.lockstep else perf_counter())
 
     def _arrival_s(self, ancdata) -> float:
         """A datagram's arrival on the perf_counter clock (kernel stamp if any)."""
@@ -360,7 +368,7 @@ class Emulator:
                 cmd_path.submit(bytes(view[:n]), now)
                 cmd_path.release(now, self._deliver_command)
             else:
-                krc.on_datagram(view[:n], krc.sim_time_s if lockstep else now)
+                krc.on_datagram(view[:n], self._sent_sim_s if lockstep else now)
 
     def _drain_error_queue(self) -> None:
         """Read the ICMP reports IP_RECVERR queued (they count against the receive buffer)."""
@@ -383,13 +391,13 @@ class Emulator:
                 deadline_s = due
         return deadline_s
 
-    def _service_until(self, deadline_s: float, until_answered: bool) -> None:
-        """Serve sockets and fault queues until ``deadline_s`` (or the answer)."""
+    def _service_until(self, deadline_s: float, answered_seq: int | None = None) -> None:
+        """Serve sockets and fault queues until ``deadline_s`` (or the answer to measurement ``answered_seq``)."""
         krc = self.krc
         while True:
             now = perf_counter()
             self._release_due(now)
-            if (until_answered and krc.current_answered) or now >= deadline_s:
+            if (answered_seq is not None and krc.answered(answered_seq)) or now >= deadline_s:
                 return
             timeout = self._next_wake(deadline_s) - now
             if timeout <= 0:
@@ -433,21 +441,27 @@ class Emulator:
             gc.unfreeze()
 
     def _advance(self) -> bytes:
-        # Answers that arrived while this process was not scheduled are still
-        # in the socket: take them (with their kernel arrival stamps) before
-        # the grading settles overdue measurements, or they count as misses.
-        self._drain_fri()
+        lockstep = self.config.lockstep
+        if not lockstep:
+            # Answers that arrived while this process was not scheduled are still
+            # in the socket: take them (with their kernel arrival stamps) before
+            # the grading settles overdue measurements, or they count as misses.
+            # (Lockstep reads nothing here: the step must use the answer it is due.)
+            self._drain_fri()
         t0 = perf_counter()
         hand, planing = self.hand, self.planing
         if hand is not None and hand.engaged:
             hand.before_cycle()  # the demonstrator's pushes for this cycle's physics steps
         if planing is not None and planing.active:
             planing.before_cycle()  # the blade's forces for this cycle's physics steps
-        wire = self.krc.advance(self.krc.sim_time_s if self.config.lockstep else t0)
+        wire = self.krc.advance(self._sent_sim_s if lockstep else t0)
         if self._ft_truth is not None:
             # A fresh array each cycle: the sensor's server thread reads it
             # while the next step runs, and never sees a half-written one.
-            self._ft_truth = self.physics.sensor_wrench()
+            # Lockstep: the wrench of this measurement, served once it is sent.
+            self._ft_next = self.physics.sensor_wrench()
+            if not lockstep:
+                self._ft_truth = self._ft_next
         self.step_time.add(perf_counter() - t0)
         return wire
 
@@ -463,7 +477,7 @@ class Emulator:
         n = 0
         while not (n % _STOP_CHECK_EVERY == 0 and stop()):
             n += 1
-            self._service_until(tick - spin, until_answered=False)
+            self._service_until(tick - spin)
             now = perf_counter()
             while now < tick:
                 now = perf_counter()
@@ -481,6 +495,11 @@ class Emulator:
                     tick += late  # resynchronise rather than send a burst
 
     def _run_lockstep(self, stop: Callable[[], bool]) -> None:
+        # Pipelined like the real-time cycle: right after measurement k is sent the
+        # physics steps to k+1 with the newest command (the answer to k-1) while the
+        # remote computes its answer to k, which takes effect one cycle after it
+        # arrived. The pairing is fixed (the step reads no socket), so it is the
+        # same however the processes are scheduled, and the two run in parallel.
         krc, spin = self.krc, self.config.lockstep_spin_s
         control = self.control
         wire = self._advance()
@@ -488,11 +507,16 @@ class Emulator:
         while n % _STOP_CHECK_EVERY != 0 or not stop():
             n += 1
             now = perf_counter()
+            seq = krc.send_seq
+            self._sent_sim_s = krc.sim_time_s
+            self._ft_truth = self._ft_next  # a poll now belongs to the measurement going out
             self._send_measurement(wire, now)
-            krc.on_sent(krc.sim_time_s)
+            krc.on_sent(self._sent_sim_s)
             self._wall_minus_perf_s = time.time() - perf_counter()
-            self._spin_for_answer(now + spin)
-            if not krc.current_answered and not self._wait_for_answer(wire, now, stop):
+            sent = wire
+            wire = self._advance()
+            self._spin_for_answer(seq, now + spin)
+            if not krc.answered(seq) and not self._wait_for_answer(sent, seq, now, stop):
                 if stop():
                     return
                 self.lockstep_timeouts += 1  # fault injection lost a datagram: the cycle goes on
@@ -500,9 +524,8 @@ class Emulator:
                 # A prompt answer returns before select() sees the control socket:
                 # poll it every cycle (one non-blocking recvfrom) so requests never wait.
                 control.poll(self._handle_control)
-            wire = self._advance()
 
-    def _wait_for_answer(self, wire: bytes, sent_s: float, stop: Callable[[], bool]) -> bool:
+    def _wait_for_answer(self, wire: bytes, seq: int, sent_s: float, stop: Callable[[], bool]) -> bool:
         """Serve the sockets until the answer to the measurement sent at ``sent_s`` arrives; False
         on a stop request or, with fault injection on, after ``lockstep_timeout_s``. A
         measurement nobody received is sent again (same cycle)."""
@@ -516,8 +539,8 @@ class Emulator:
                     return False
             else:
                 deadline = now + (LOCKSTEP_RESEND_S if self._refused else _LOCKSTEP_STOP_CHECK_S)
-            self._service_until(deadline, until_answered=True)
-            if krc.current_answered:
+            self._service_until(deadline, answered_seq=seq)
+            if krc.answered(seq):
                 return True
             if not faults and stop():
                 return False
@@ -525,10 +548,10 @@ class Emulator:
                 self._refused = False
                 self._send_measurement(wire, perf_counter())
 
-    def _spin_for_answer(self, until_s: float) -> None:
+    def _spin_for_answer(self, seq: int, until_s: float) -> None:
         """Poll the socket without sleeping: a prompt answer then costs no wake-up."""
         krc = self.krc
-        while not krc.current_answered and perf_counter() < until_s:
+        while not krc.answered(seq) and perf_counter() < until_s:
             self._drain_fri()
 
     # ----- control channel -------------------------------------------------

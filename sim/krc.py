@@ -276,6 +276,15 @@ class Krc:
         """Whether a command reflecting the last sent measurement arrived."""
         return self._answered_seq == int(self.msr["send_seq"])
 
+    @property
+    def send_seq(self) -> int:
+        """sendSeqCount of the measurement the last advance() made."""
+        return int(self._msr_cycle["send_seq"])
+
+    def answered(self, seq: int) -> bool:
+        """Whether a command reflecting measurement ``seq`` arrived (the newest answered one)."""
+        return self._answered_seq == seq
+
     def on_datagram(self, data, now_s: float) -> bool:
         """One received datagram; False (and counted) if it is not a valid command."""
         if len(data) != CMD_SIZE:

@@ -37,7 +37,8 @@ def run(args: argparse.Namespace) -> int:
     data_dir = resolve_data_dir(args.data_dir)
     if args.demonstrator and not emulation.configured(config):
         raise UserError("--demonstrator scripted needs the emulator (robot.hardware = \"emulator\")")
-    with Appliance(config, data_dir, lockstep=bool(args.demonstrator) or None) as app:
+    # the scripted demonstration holds the lockstep clock: the same seed records the same stroke
+    with Appliance(config, data_dir, lockstep=bool(args.demonstrator) or None, hold_clock=bool(args.demonstrator)) as app:
         for report in app.recovered:
             print(f"appliance record: recovered unfinished recording {report}", file=sys.stderr)
         app.set_mode("hold")

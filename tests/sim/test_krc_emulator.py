@@ -251,7 +251,9 @@ def test_lockstep_waits_for_the_answer_however_long_it_takes(remote):
             remote.sock.recv(4096)  # nothing new while we think
         remote.sock.settimeout(2.0)
         with EmulatorControl(port=emu.control_address[1]) as control:
-            assert control.truth()["sim_time_s"] == pytest.approx(float(first["timestamp"]), abs=1e-6)
+            # pipelined like the real-time cycle: the next step already ran (with the previous
+            # command), and nothing more until the answer comes
+            assert control.truth()["sim_time_s"] == pytest.approx(float(first["timestamp"]) + 0.001, abs=1e-6)
         remote.sock.sendto(remote.answer(first), emu.fri_address)
         nxt = remote.answer_one()
         assert int(nxt["send_seq"]) == next_seq(int(first["send_seq"]))
