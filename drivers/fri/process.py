@@ -127,6 +127,8 @@ STATUS_DTYPE = np.dtype(
         ("ft_connected", "u1"),  # 1 when the configured F/T sensor answered at start
         ("ft_serial", "S16"),
         ("ft_error", "S160"),  # why the F/T sensor is not polled
+        ("hold_reason", "S160"),  # why the link last held on its own or would not start
+        ("controller", "S24"),  # host:port of the locked controller ('' until one is heard)
         ("stats", STATS_DTYPE),
     ]
 )
@@ -178,6 +180,8 @@ class _LinkLoop:
         self.status = status
         self.control_cursor = control.write_count
         self.shutdown = False
+        self._hold_reason_count = 0
+        self._controller_known = False
         self.held = bool(link.config.lockstep and link.config.hold_clock)
         self.grant_until = 0  # hold_clock: answer while link.cycle < grant_until
         self.grant_seq = 0
@@ -269,6 +273,12 @@ class _LinkLoop:
         s["cycles"] = link.cycle
         s["msr_cart_pos"] = link.msr_cart_pos
         s["heartbeat_s"] = time.monotonic()
+        if link.hold_reason_count != self._hold_reason_count:  # rare: strings only on change
+            self._hold_reason_count = link.hold_reason_count
+            s["hold_reason"] = link.hold_reason.encode()[:160]
+        if not self._controller_known and link.peer.locked is not None:
+            self._controller_known = True
+            s["controller"] = "{}:{}".format(*link.peer.locked).encode()
         s["krc_clock_s"] = link.krc_clock_s
         s["krc_cycle_s"] = link.krc_cycle_s
         if link.lockstep_fault != self._fault_reported:  # rare: strings only on change
@@ -454,6 +464,8 @@ class LinkStatus:
     ft_serial: str
     ft_error: str
     stats: dict
+    hold_reason: str = ""  # why the link last held on its own (implausible measurements) or would not start
+    controller: str = ""  # host:port of the KRC the link is locked to
     krc_clock_s: float = 0.0  # the link's count of KRC cycles times the cycle (s): the emulator's clock in lockstep
     lockstep_fault: str = ""
 
@@ -620,6 +632,8 @@ class LinkClient:
             ft_serial=s["ft_serial"].decode(errors="replace"),
             ft_error=s["ft_error"].decode(errors="replace"),
             stats=summarize(s["stats"]),
+            hold_reason=s["hold_reason"].decode(errors="replace"),
+            controller=s["controller"].decode(errors="replace"),
             krc_clock_s=float(s["krc_clock_s"]),
             lockstep_fault=s["lockstep_fault"].decode(errors="replace"),
         )
