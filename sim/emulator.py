@@ -260,8 +260,10 @@ class Emulator:
         self.ft_server = None
         if config.ft_port is not None:
             try:
-                # the sensor warms up on the emulator's clock, like everything it computes
-                self.ft_server = _start_ft_device(config, lambda: self._ft_truth, lambda: self.krc.sim_time_s)
+                # The sensor warms up on the emulator's clock, like everything it computes; in
+                # lockstep on the time of the measurement its poll belongs to (the sensor's thread
+                # must not see the next cycle's step half done).
+                self.ft_server = _start_ft_device(config, lambda: self._ft_truth, self._ft_clock_s)
             except Exception:
                 self.fri_sock.close()
                 if self.control:
@@ -294,6 +296,9 @@ class Emulator:
         self._stop_requested = False
         self.wall_time_s = 0.0
         self.hand = None  # sim.demonstrator.EmulatedHand, made on the first hand_set
+
+    def _ft_clock_s(self) -> float:
+        return self._sent_sim_s if self.config.lockstep else self.krc.sim_time_s
 
     # ----- addresses -------------------------------------------------------
 
