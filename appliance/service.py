@@ -103,7 +103,9 @@ class Appliance:
     def uses_emulator(self) -> bool:
         return self.emulation is not None
 
-    def start(self, timeout_s: float = 30.0) -> "Appliance":
+    def start(self, timeout_s: float = 120.0) -> "Appliance":
+        """Start everything; ``timeout_s`` bounds each process's start (a cold interpreter importing
+        MuJoCo and SciPy takes tens of seconds on a loaded host)."""
         robot = self.config.robot
         listen_port = robot.listen_port
         self._open_data_dir()  # first: a damaged store or crashed recording is said before any process starts
