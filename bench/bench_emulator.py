@@ -58,6 +58,9 @@ def answer_for(sock: socket.socket, seconds: float) -> int:
     return n
 
 
+START_S = 120.0
+
+
 def run_emulator(lockstep: bool, seconds: float) -> tuple[dict, dict, int]:
     """Stats snapshots before and after ``seconds`` of answering, and the cycles answered."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -93,11 +96,13 @@ def full_path(seconds: float) -> dict:
     from drivers.types import LinkMode
 
     port = free_udp_port()
-    emu = EmulatorProcess(EmulatorConfig(remote=("127.0.0.1", port), control_port=0, lockstep=True)).start()
+    # Generous start timeouts: on a loaded host importing MuJoCo alone can take tens of seconds.
+    emu = EmulatorProcess(EmulatorConfig(remote=("127.0.0.1", port), control_port=0, lockstep=True)).start(START_S)
     try:
         ft = FtConnection(protocol="netcanoem", interface="socketcand", channel="can0", host="127.0.0.1",
                           port=emu.ft_address[1], calibration="SI-580-20")
-        with LinkProcess(LinkConfig(listen_port=port, lockstep=True, ft=ft), rt_priority=None) as link:
+        link = LinkProcess(LinkConfig(listen_port=port, lockstep=True, ft=ft), rt_priority=None).start(START_S)
+        try:
             client = link.client()
             client.set_mode(LinkMode.HOLD)
             client.wait_commanding(60.0)
@@ -108,6 +113,8 @@ def full_path(seconds: float) -> dict:
             cycles1, wall1 = client.status().cycles, perf_counter()
             cpu1 = process_cpu_s(emu._process.pid), process_cpu_s(link.pid)
             ft_missing = client.status().stats["ft_missing"]
+        finally:
+            link.stop()
     finally:
         emu.stop()
     cycles = cycles1 - cycles0

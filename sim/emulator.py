@@ -410,11 +410,14 @@ class Emulator:
             if timeout <= 0:
                 continue
             readable, _, _ = select.select(self._fds, (), (), timeout)
-            for sock in readable:
-                if sock is self.fri_sock:
-                    self._drain_fri()
-                else:
-                    self.control.poll(self._handle_control)
+            if self.fri_sock in readable:
+                self._drain_fri()
+                if answered_seq is not None and krc.answered(answered_seq):
+                    # Lockstep: a control request waiting beside the answer is served after
+                    # the next step, like one that came a moment later (see _run_lockstep).
+                    return
+            if len(readable) > 1 or (readable and readable[0] is not self.fri_sock):
+                self.control.poll(self._handle_control)
 
     # ----- loops -----------------------------------------------------------
 
@@ -522,15 +525,18 @@ class Emulator:
             self._wall_minus_perf_s = time.time() - perf_counter()
             sent = wire
             wire = self._advance()
+            if control is not None:
+                # Control requests are served only here and while waiting for the answer,
+                # i.e. after the step: a request sent while the link holds the clock finds
+                # the same state whenever it arrives (never between an answer and the next
+                # step). A prompt answer returns before select() sees the control socket:
+                # one non-blocking recvfrom per cycle, so requests never wait.
+                control.poll(self._handle_control)
             self._spin_for_answer(seq, now + spin)
             if not krc.answered(seq) and not self._wait_for_answer(sent, seq, now, stop):
                 if stop():
                     return
                 self.lockstep_timeouts += 1  # fault injection lost a datagram: the cycle goes on
-            if control is not None:
-                # A prompt answer returns before select() sees the control socket:
-                # poll it every cycle (one non-blocking recvfrom) so requests never wait.
-                control.poll(self._handle_control)
 
     def _wait_for_answer(self, wire: bytes, seq: int, sent_s: float, stop: Callable[[], bool]) -> bool:
         """Serve the sockets until the answer to the measurement sent at ``sent_s`` arrives; False

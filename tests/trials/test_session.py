@@ -219,3 +219,27 @@ def test_bad_session_settings_and_boards_are_refused(store, demo_b):
     flat = {**demo_b, "normal_force_n": np.zeros_like(demo_b["normal_force_n"])}
     with pytest.raises(Exception, match="never presses"):
         PlaningSession.create(store, flat, "B", SMALL)
+
+
+def test_the_report_records_what_a_rerun_needs(store, demo_b, tmp_path):
+    """reproduce: versions, seed, settings, board preset, the demonstration's episode id and its file's
+    SHA-256, and what the runner adds."""
+    import hashlib
+    import importlib.metadata
+
+    demo_file = tmp_path / "demo.mcap"
+    demo_file.write_bytes(b"recorded demonstration bytes")
+    episode_id = store.create_episode("demonstration", str(demo_file), task="planing", board="B")
+    session = PlaningSession.create(store, demo_b, "B", SMALL, demo_episode_id=episode_id)
+    report = json.loads(Path(session.report(provenance={"runner": "emulator", "clock_held": True}).json_path)
+                        .read_text())
+    record = report["reproduce"]
+    assert record["seed"] == SMALL.seed and record["settings"] == SMALL.to_dict() and record["board"] == "B"
+    assert record["demonstration"]["episode_id"] == episode_id
+    assert record["demonstration"]["sha256"] == hashlib.sha256(b"recorded demonstration bytes").hexdigest()
+    assert record["versions"]["numpy"] == np.__version__
+    assert record["versions"]["mujoco"] == importlib.metadata.version("mujoco")
+    assert record["runner"] == "emulator" and record["clock_held"] is True
+    demo_file.unlink()  # a lost file is reported, not a crash
+    again = json.loads(Path(session.report().json_path).read_text())["reproduce"]["demonstration"]
+    assert again["episode_id"] == episode_id and "error" in again
