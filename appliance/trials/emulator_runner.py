@@ -24,8 +24,9 @@ One stroke:
    left the board and puts the chips on the scale; read the scale.
 
 The link's force-limit stop (a jam can push back harder than
-``stop_force_n``) ends a stroke early: the runner resets the link, lifts and
-reports the stroke with ``details["aborted"]``.
+``stop_force_n``) ends a stroke early: the runner ends the cut (the blade lets
+go of the board), resets the link, lifts and reports the stroke with
+``details["aborted"]``.
 
 Reproducible: stroke i's random draws (the cutting model's, and the scale's
 reading noise of its chips) are seeded from the session seed and i
@@ -65,6 +66,7 @@ from sim.planing_emulation import PlaningControl
 STROKE_STIFFNESS = (4000.0, 4000.0, 0.0, 200.0, 200.0, 200.0)  # N/m x3, Nm/rad x3: z (normal) force-controlled
 APPROACH_SPEED_M_S = 0.15
 MIN_MOVE_S = 0.4
+JAM_SETTLE_S = 0.3  # after a force stop: the cut ended, the robot stays stopped this long before the reset
 _SNAPSHOT = re.compile(r"board-after-(\d+)\.npz$")
 
 
@@ -240,9 +242,15 @@ class EmulatorStrokeRunner(StrokeRunner):
         final = end.status
         aborted = final.trajectory_state != TrajectoryState.DONE
         if aborted:
+            # A jammed blade still grips the board: end the cut first (as a person stops pushing
+            # and tilts the plane out), or the lift pulls against it and latches the force stop again.
+            result = self.planing.end()
+            self._settle(JAM_SETTLE_S)  # still stopped: reset now and the stale jam force latches the stop again
             self._recover()
-        self._lift()
-        result = self.planing.end()
+            self._lift()
+        else:
+            self._lift()
+            result = self.planing.end()
         reading = self.planing.scale_read_g()
         if self.state_dir is not None:
             self._keep_snapshot(stroke_index + 1)
@@ -266,6 +274,12 @@ class EmulatorStrokeRunner(StrokeRunner):
         if status.mode != LinkMode.HOLD:
             self.app.set_mode("hold")
         self.app.wait_connected(10.0)
+
+    def _settle(self, seconds: float) -> None:
+        """Let ``seconds`` of robot time pass (the emulator's cycles; with the lockstep clock held they are granted)."""
+        began = self.app.client.status().cycles
+        cycles = int(round(seconds / self.app.client.cycle_s))
+        self.app.client.wait_until(lambda st: st.cycles >= began + cycles, seconds + 10.0, "the jammed plane to settle")
 
     def _recover(self) -> None:
         status = self.app.client.status()

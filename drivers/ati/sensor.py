@@ -250,9 +250,18 @@ class FtSensor(abc.ABC):
 
     def read(self, timeout_s: float = 0.1) -> FtSample:
         """Request and wait for one sample; raises FtTimeoutError."""
+        self.begin_read()
+        return self.finish_read(timeout_s)
+
+    def begin_read(self) -> None:
+        """The first half of read(): drop any older unread reply and send the poll, so the
+        caller can do other work while the sensor answers; finish_read() waits for it."""
         self._ingest(0.0)
         self._newest = None  # an older unread reply must not answer this request
         self.request()
+
+    def finish_read(self, timeout_s: float) -> FtSample:
+        """The reply to begin_read()'s poll, waiting up to timeout_s (s); raises FtTimeoutError."""
         sample = self.poll(timeout_s)
         if sample is None:
             raise FtTimeoutError(f"{self.describe()}: no sample within {timeout_s} s")

@@ -453,6 +453,11 @@ class FriLink:
         return self.link_lost
 
     def _answer(self, krc_seq: int, addr, arrival: float, stamp_real: float) -> None:
+        lockstep_ft = self._ft is not None and self.config.lockstep
+        if lockstep_ft:
+            # The poll goes out first: the sensor answers while this cycle's answer is computed
+            # (which never reads the sample), and the reply is awaited before the answer goes out.
+            ft_poll_error = self._request_ft_lockstep()
         rx = self._rx
         cycles = self._check.gap
         if cycles > 1:
@@ -502,8 +507,9 @@ class FriLink:
         self._c_cart_pos[...] = setpoint.pose
         self._c_jnt_pos[...] = setpoint.joints
         self._handshake(mode, state, quality)
-        lockstep_ft = self._ft is not None and self.config.lockstep
-        ft_sample = self._poll_ft_lockstep(arrival) if lockstep_ft else None
+        ft_sample = None
+        if lockstep_ft and not ft_poll_error:
+            ft_sample = self._collect_ft_lockstep(arrival)
         try:
             self._sock.sendto(self._tx, addr)
         except OSError:
@@ -659,11 +665,21 @@ class FriLink:
         return (self.mode == LinkMode.EXECUTE and ex is not None and ex.state == ExecuteState.RUNNING
                 and ex.index + 1 < ex.count and ex.cursor + 1 >= ex.ring.write_count)
 
-    def _poll_ft_lockstep(self, arrival: float):
-        """Lockstep: poll and wait for the reply before answering, so the sample is the wrench of
-        this cycle's measurement; stamped with its arrival. A silent sensor is a lockstep fault."""
+    def _request_ft_lockstep(self) -> bool:
+        """Lockstep: send this cycle's F/T poll; True (counted) when it could not be sent."""
         try:
-            sample = self._ft.read(LOCKSTEP_FT_TIMEOUT_S)
+            self._ft.begin_read()
+        except (FtError, OSError):
+            self.stats.count(Counter.FT_ERRORS)
+            return True
+        return False
+
+    def _collect_ft_lockstep(self, arrival: float):
+        """Lockstep: wait for the reply to this cycle's poll before answering, so the sample is the
+        wrench of this cycle's measurement (the emulator moves on to the next measurement only once
+        it has the answer); stamped with its arrival. A silent sensor is a lockstep fault."""
+        try:
+            sample = self._ft.finish_read(LOCKSTEP_FT_TIMEOUT_S)
         except FtTimeoutError:
             self.stats.count(Counter.FT_MISSING)
             self.lockstep_fault = (f"the F/T sensor did not answer a lockstep poll within "
