@@ -1,0 +1,145 @@
+"""The ball-in-a-cup and basketball tasks: reward and success on hand-built ball trajectories,
+the string constraint, drag, determinism, the arm's tracking and the scripted demonstrations."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from appliance.trials.skill_tasks import RolloutRequest, SkillTask, demonstration_dmp, run_batch, simulate
+from sim.kinematics import dh_flange_pose
+from sim.tasks import ball_in_cup, basketball
+from sim.tasks.scene import SceneError
+
+DT = ball_in_cup.TIMESTEP_S
+
+
+def _cup_frame(n):
+    rim = np.tile([0.0, 0.4, 0.865], (n, 1))
+    axis = np.tile([0.0, 0.0, 1.0], (n, 1))
+    return rim, axis
+
+
+def test_reward_at_the_downward_rim_crossing_is_exp_minus_alpha_d_squared():
+    # ball rises 10 cm above the rim plane and comes down 3 cm off the rim centre
+    n = 1000
+    t = np.arange(n) * DT
+    rim, axis = _cup_frame(n)
+    height = 0.10 * np.sin(np.pi * t / 0.8)            # above the rim for 0 < t < 0.8 s, then below
+    offset = 0.03
+    ball = rim + np.column_stack([np.full(n, offset), np.zeros(n), height])
+    result = ball_in_cup.score(ball, rim, axis)
+    assert result.reward == pytest.approx(np.exp(-100 * offset ** 2), rel=1e-9)
+    assert result.info["crossing_time_s"] == pytest.approx(0.8, abs=2 * DT)
+    assert not result.success                           # it ends 10 cm below the rim, outside the cup
+
+
+def test_reward_is_zero_when_the_ball_never_rises_above_the_rim():
+    n = 500
+    rim, axis = _cup_frame(n)
+    ball = rim + np.column_stack([np.zeros(n), np.zeros(n), -0.3 + 0.29 * np.sin(np.linspace(0, np.pi, n))])
+    result = ball_in_cup.score(ball, rim, axis)
+    assert result.reward == 0.0 and not result.success
+    assert result.info["max_height_above_rim_m"] == pytest.approx(-0.01, abs=1e-4)
+
+
+def test_success_needs_the_ball_resting_inside_the_cup():
+    n = 1000
+    rim, axis = _cup_frame(n)
+    height = np.where(np.arange(n) < 400, 0.05, -0.06)  # drops in at 0.4 s, then sits 6 cm below the rim
+    inside = rim + np.column_stack([np.full(n, 0.01), np.zeros(n), height])
+    result = ball_in_cup.score(inside, rim, axis)
+    assert result.success and result.reward == pytest.approx(np.exp(-100 * 0.01 ** 2))
+    beside = rim + np.column_stack([np.full(n, 0.06), np.zeros(n), height])   # 6 cm off axis: outside the wall
+    assert not ball_in_cup.score(beside, rim, axis).success
+
+
+def test_basketball_reward_and_success_at_the_rim_plane():
+    n = 1500
+    t = np.arange(n) * DT
+    rim = np.array([1.8, 0.0, 0.0])
+    # a parabola through (1.8 + miss, 0, 0) going down
+    for miss, through in ((0.05, True), (0.12, False), (-0.4, False)):
+        x = 0.2 + (1.6 + miss) * t / 1.0
+        z = 1.0 + 3.9 * t - 4.9 * t ** 2                # crosses z = 0 downward at t = 1.0 s
+        result = basketball.score(np.column_stack([x, np.zeros(n), z]), rim)
+        assert result.info["crossing_time_s"] == pytest.approx(1.0, abs=2 * DT)
+        assert result.info["crossing_distance_m"] == pytest.approx(abs(miss), abs=3e-3)
+        assert result.reward == pytest.approx(np.exp(-10 * miss ** 2), rel=0.02)
+        assert result.success is through
+    never_down = np.column_stack([np.full(n, 0.2), np.zeros(n), np.full(n, 1.0)])
+    assert basketball.score(never_down, rim).reward == 0.0
+
+
+def test_cup_inverse_kinematics_agrees_with_the_dh_model():
+    yz = np.array([ball_in_cup.HOME_CUP_YZ_M, [0.3, 0.7], [0.55, 0.8]])
+    for point, q in zip(yz, ball_in_cup.cup_joint_angles(yz)):
+        pose = dh_flange_pose(q)
+        np.testing.assert_allclose(pose[:3, 3], [0.0, point[0], point[1]], atol=1e-9)
+        np.testing.assert_allclose(pose[:3, 2], [0.0, 0.0, 1.0], atol=1e-9)   # cup upright
+    with pytest.raises(SceneError, match="out of the arm's reach"):
+        ball_in_cup.cup_joint_angles(np.array([[1.2, 0.75]]))
+
+
+def test_the_arm_holds_still_and_the_ball_hangs_on_the_string():
+    scene = ball_in_cup.BallInCupPhysics(1)
+    trace = scene.simulate(np.tile(ball_in_cup.HOME_CUP_YZ_M, (10, 1)), 0.37)
+    assert np.abs(trace.q - trace.setpoints).max() < 1e-4          # gravity compensated, PD holds
+    drop = trace.rim_position[-1] - trace.ball_position[-1]
+    assert drop[2] == pytest.approx(0.37 + ball_in_cup.CUP_RIM_Z_M - ball_in_cup.CUP_BOTTOM_Z_M, abs=2e-3)
+
+
+@pytest.mark.parametrize("length_cm", [29, 37, 43])
+def test_the_string_never_stretches_more_than_one_percent_and_goes_slack(length_cm):
+    # the imitated swing at three lengths, and a violent jerk of the cup
+    trace, _ = simulate(RolloutRequest("ball-in-a-cup", demonstration_dmp("ball-in-a-cup").weights,
+                                       float(length_cm), 1, 0))
+    ratio = trace.string_length / trace.string_rest_length_m
+    assert ratio.max() < 1.01
+    t = np.arange(0, 1.0, DT)
+    jerk = np.column_stack([0.40 + 0.0 * t, 0.75 - 0.12 * np.clip((t - 0.5) / 0.05, 0, 1)])   # drop 12 cm in 50 ms
+    jerk[:, 1] += 0.12 * np.clip((t - 0.7) / 0.05, 0, 1)                                     # and snap back up
+    jerked = ball_in_cup.BallInCupPhysics(1).simulate(jerk, length_cm / 100.0)
+    jerk_ratio = jerked.string_length / jerked.string_rest_length_m
+    assert jerk_ratio.max() < 1.01
+    assert jerk_ratio.min() < 0.9            # slack while the cup drops faster than the ball falls
+
+
+def test_a_thrown_ball_lands_measurably_shorter_in_dense_air():
+    w = demonstration_dmp("basketball").weights
+    landing = {env: simulate(RolloutRequest("basketball", w, 180.0, env, 0))[1].info["crossing_x_m"] for env in (1, 5)}
+    assert landing[1] - landing[5] > 0.10        # 7.0 vs 1.2 kg/m^3: > 10 cm shorter (measured ~35 cm)
+    no_air = basketball.BasketballPhysics(density_kg_m3=0.0)
+    vacuum = no_air.score(no_air.simulate(_throw_path(), 1.8)).info["crossing_x_m"]
+    assert vacuum > landing[1]                   # even ordinary air shortens the throw
+
+
+def _throw_path():
+    from appliance.trials.skill_tasks import policy_path
+    return policy_path("basketball", demonstration_dmp("basketball").weights)
+
+
+def test_rollouts_are_deterministic_given_weights_parameter_environment_and_seed():
+    w = demonstration_dmp("ball-in-a-cup").weights
+    request = RolloutRequest("ball-in-a-cup", w, 36.0, 2, 7)
+    first, _ = simulate(request)
+    second, _ = simulate(request)
+    np.testing.assert_array_equal(first.ball_position, second.ball_position)
+    np.testing.assert_array_equal(first.q, second.q)
+    other_seed, _ = simulate(RolloutRequest("ball-in-a-cup", w, 36.0, 2, 8))
+    assert not np.array_equal(other_seed.ball_position, first.ball_position)   # the seed draws the ball's jitter
+    batch = run_batch([RolloutRequest("basketball", demonstration_dmp("basketball").weights, 150.0, 3, 1), request])
+    assert batch[1] == run_batch([request])[0]       # a batch's results do not depend on its order
+
+
+def test_imitated_demonstrations_need_policy_search_at_the_thesis_start_parameters():
+    swing = SkillTask("ball-in-a-cup", 1).rollout(demonstration_dmp("ball-in-a-cup").weights, 37.0)
+    assert swing.info["max_height_above_rim_m"] > 0.02 and 0.0 < swing.reward < 0.5 and not swing.success
+    throw = SkillTask("basketball", 1).rollout(demonstration_dmp("basketball").weights, 180.0)
+    assert 0.05 < throw.reward < 0.9 and not throw.success
+
+
+def test_a_motion_out_of_reach_is_refused_not_run():
+    w = demonstration_dmp("ball-in-a-cup").weights * 0.0
+    w[0, 5] = 5e4                                 # a huge y excursion
+    result = run_batch([RolloutRequest("ball-in-a-cup", w, 37.0, 1, 0)])[0]
+    assert result.reward == 0.0 and not result.success and "reach" in result.info["refused"]
