@@ -143,3 +143,30 @@ def test_a_motion_out_of_reach_is_refused_not_run():
     w[0, 5] = 5e4                                 # a huge y excursion
     result = run_batch([RolloutRequest("ball-in-a-cup", w, 37.0, 1, 0)])[0]
     assert result.reward == 0.0 and not result.success and "reach" in result.info["refused"]
+
+
+def test_a_rollout_replays_to_an_mcap_file_foxglove_and_ros2_readers_decode(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from appliance.trials.rollout_replay import BALL_POSE, JOINT_STATES, TOOL_POSE, write_rollout_mcap
+
+    request = RolloutRequest("ball-in-a-cup", demonstration_dmp("ball-in-a-cup").weights, 37.0, 1, 3)
+    path = write_rollout_mcap(tmp_path / "rollout.mcap", request, start_time_ns=1_700_000_000_000_000_000)
+    trace, result = simulate(request)
+    with open(path, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        balls, joints, tools = [], [], 0
+        for _, channel, _, message in reader.iter_decoded_messages():
+            if channel.topic == BALL_POSE:
+                balls.append([message.pose.position.x, message.pose.position.y, message.pose.position.z])
+            elif channel.topic == JOINT_STATES:
+                joints.append(list(message.position))
+            elif channel.topic == TOOL_POSE:
+                tools += 1
+    np.testing.assert_array_equal(np.array(balls), trace.ball_position)
+    np.testing.assert_array_equal(np.array(joints), trace.q)
+    assert tools == len(trace.times) == 3000
+    assert metadata["rollout"]["task"] == "ball-in-a-cup" and metadata["rollout"]["seed"] == "3"
+    assert float(metadata["rollout"]["reward"]) == result.reward
