@@ -1,0 +1,83 @@
+"""Starting, resuming and finishing a transfer trial of any kind (the CLI and the panel
+both come through here).
+
+A trial with exactly the same settings that has not finished is resumed (its stored
+rollouts are replayed, see trial_runner.py) unless a new one is asked for. A stopped trial
+stays "running" in the store, so the same command resumes it; a finished one gets its
+report under <data dir>/reports/trial-<id>/.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from appliance.errors import UserError
+from appliance.trials import active_trial, dr_trial, incremental_trial, transfer_trial
+from appliance.trials.skill_tasks import BatchRunner, run_batch
+from appliance.trials.trial_report import write_report
+from appliance.trials.trial_runner import OperatorOutcome, Progress, TrialContext, TrialControl, TrialStopped
+from appliance.trials.trial_store import TrialStore
+
+KINDS = {
+    incremental_trial.KIND: (incremental_trial.IncrementalSettings, incremental_trial.run),
+    active_trial.KIND: (active_trial.ActiveSettings, active_trial.run),
+    transfer_trial.KIND: (transfer_trial.TransferSettings, transfer_trial.run),
+    dr_trial.KIND: (dr_trial.DomainRandomisationSettings, dr_trial.run),
+}
+
+
+def make_settings(kind: str, **options):
+    """Validated settings of a kind from keyword options (None means the default)."""
+    if kind not in KINDS:
+        raise UserError(f"unknown trial kind {kind!r}: use one of {', '.join(KINDS)}")
+    cls = KINDS[kind][0]
+    fields = set(cls.__dataclass_fields__)
+    unknown = sorted(k for k, v in options.items() if v is not None and k not in fields)
+    if unknown:
+        raise UserError(f"a {kind} trial has no option {', '.join(unknown)}")
+    return cls(**{k: v for k, v in options.items() if v is not None and k in fields}).validated()
+
+
+@dataclass
+class TrialOutcome:
+    trial_id: int
+    status: str            # "complete" or "stopped"
+    resumed: bool
+    report_path: Path | None
+    result: dict | None
+    replayed: int
+    executed: int
+
+
+def run_trial(data_dir: str | Path, kind: str, settings, new: bool = False, progress: Progress | None = None,
+              control: TrialControl | None = None, operator: Callable[[TrialContext], OperatorOutcome] | None = None,
+              listener=None, runner: BatchRunner = run_batch,
+              on_start: Callable[[TrialContext], None] | None = None) -> TrialOutcome:
+    """Run (or resume) a trial to its end or until `control` stops it.
+
+    operator(context) -> the function that gets a target rollout's outcome from a person
+    (transfer trials with target "operator")."""
+    say = progress or (lambda message: None)
+    with TrialStore(data_dir) as store:
+        trial = None if new else store.find_unfinished(kind, settings.task, settings.to_dict())
+        resumed = trial is not None
+        if trial is None:
+            trial = store.create_trial(kind, settings.task, settings.to_dict())
+        context = TrialContext(store, trial, say, control, runner, None, listener)
+        if operator is not None:
+            context.operator = operator(context)
+        stored = len(context._stored)
+        say(f"trial {trial.id} ({kind}, {settings.task}): " + (f"resuming, {stored} rollouts stored" if resumed else "new"))
+        if on_start is not None:
+            on_start(context)
+        try:
+            result = KINDS[kind][1](context, settings)
+        except TrialStopped:
+            say(f"trial {trial.id} stopped after {context.rollouts_so_far} rollouts; the same command resumes it")
+            return TrialOutcome(trial.id, "stopped", resumed, None, None, context.replayed, context.executed)
+        report = write_report(store, store.trial(trial.id), data_dir, result)
+        store.finish_trial(trial.id, "complete", str(report))
+        say(f"trial {trial.id} complete: {context.rollouts_so_far} rollouts ({context.replayed} replayed from the "
+            f"store); report {report}")
+        return TrialOutcome(trial.id, "complete", resumed, report, result, context.replayed, context.executed)
