@@ -456,6 +456,16 @@ class Appliance:
 
         return improvement.summaries(self)
 
+    # --- transfer trials (the panel's Trials tab) ---------------------------------
+    @property
+    def trials(self):
+        """The TrialService that runs ball-in-a-cup / basketball trials in the background."""
+        from appliance.trials.trial_service import TrialService
+
+        if getattr(self, "_trials", None) is None:
+            self._trials = TrialService(self.data_dir)
+        return self._trials
+
     # --- export -----------------------------------------------------------------
     def export(self, fmt: str, out_dir: str, episode_ids: list[int] | None, progress: Progress | None = None) -> str:
         from recorder.export import export_episodes, no_progress
@@ -470,6 +480,8 @@ class Appliance:
         return str(out_dir)
 
     def stop(self) -> None:
+        if getattr(self, "_trials", None) is not None:
+            self._trials.stop()
         if self.recorder is not None and self.recorder.recording:
             try:
                 self.recorder.stop({"stopped_by": "appliance shutdown"})

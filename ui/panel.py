@@ -24,6 +24,7 @@ from ui.tab_datasets import build_datasets_tab
 from ui.tab_demos import build_demos_tab
 from ui.tab_improve import build_improve_tab
 from ui.tab_robot import build_robot_tab
+from ui.tab_trials import build_trials_tab
 
 log = logging.getLogger(__name__)
 
@@ -115,7 +116,9 @@ class Panel:
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
-            self._sessions.pop(client.client_id, None)
+            session = self._sessions.pop(client.client_id, None)
+        if session is not None and session.trials_tab is not None:
+            session.trials_tab.close()
         self.updater.remove(client.client_id)
         try:
             if self.arbiter.client_left(client.client_id):
@@ -141,6 +144,7 @@ class ClientSession:
         self.view: LiveView | None = None
         self._take = None
         self._release = None
+        self.trials_tab = None
 
     @property
     def admitted(self) -> bool:
@@ -186,6 +190,7 @@ class ClientSession:
         build_demos_tab(ctx, tabs.add_tab("Demonstrations"), view)
         build_improve_tab(ctx, tabs.add_tab("Improve"))
         build_datasets_tab(ctx, tabs.add_tab("Datasets"))
+        self.trials_tab = build_trials_tab(ctx, tabs.add_tab("Trials"))
         self.ctx, self.view = ctx, view
         self.control_changed()
         panel.updater.add(client.client_id, view)

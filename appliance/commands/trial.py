@@ -21,7 +21,7 @@ from appliance.config import resolve_data_dir
 from appliance.errors import UserError
 from appliance.store import SessionStore
 from appliance.trials.operator_outcome import EXPECTED, parse_outcome, record_outcome
-from appliance.trials.skill_tasks import TASK_NAMES, RolloutRequest, definition
+from appliance.trials.skill_tasks import TASK_NAMES, RolloutRequest
 from appliance.trials.trial_session import KINDS, make_settings, run_trial
 
 NAME = "trial"
@@ -74,14 +74,7 @@ def run(args: argparse.Namespace) -> int:
     options = {name: getattr(args, name) for name in _OPTIONS}
     if options["parameters"] is not None:
         options["parameters"] = tuple(options["parameters"])
-    if args.grid_range is not None:
-        if args.kind == "dr":
-            raise UserError("a dr trial takes --parameters, not --range")
-        low, high = sorted(args.grid_range)
-        grid = tuple(p for p in definition(args.task).parameter_grid if low <= p <= high)
-        if len(grid) < 2:
-            raise UserError(f"--range {low:g} {high:g} holds fewer than two grid points of {args.task}")
-        options["grid"] = grid
+    options["grid_range"] = args.grid_range
     settings = make_settings(args.kind, **options)
     data_dir = resolve_data_dir(args.data_dir)
     outcome = run_trial(data_dir, args.kind, settings, new=args.new, progress=_say,

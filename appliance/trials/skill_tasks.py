@@ -111,16 +111,20 @@ def demonstration_dmp(task: str) -> DMP:
 _PHYSICS: dict[tuple[str, int], object] = {}
 
 
+def new_physics(task: str, environment: int):
+    """A new MuJoCo scene of a task in an environment."""
+    if task == ball_in_cup.TASK_NAME:
+        return ball_in_cup.BallInCupPhysics(int(environment))
+    if task == basketball.TASK_NAME:
+        return basketball.BasketballPhysics(int(environment))
+    raise UserError(f"unknown task {task!r}: use one of {', '.join(TASK_NAMES)}")
+
+
 def physics(task: str, environment: int):
     """This process's MuJoCo scene of a task in an environment (built once, then reused)."""
     key = (task, int(environment))
     if key not in _PHYSICS:
-        if task == ball_in_cup.TASK_NAME:
-            _PHYSICS[key] = ball_in_cup.BallInCupPhysics(int(environment))
-        elif task == basketball.TASK_NAME:
-            _PHYSICS[key] = basketball.BasketballPhysics(int(environment))
-        else:
-            raise UserError(f"unknown task {task!r}: use one of {', '.join(TASK_NAMES)}")
+        _PHYSICS[key] = new_physics(task, environment)
     return _PHYSICS[key]
 
 
@@ -131,10 +135,12 @@ def policy_path(task: str, weights) -> np.ndarray:
     return dmp.rollout(CONTROL_PERIOD_S, weights=w).positions
 
 
-def simulate(request: RolloutRequest):
-    """(trace, score) of one rollout; raises SceneError for a motion the arm cannot make."""
+def simulate(request: RolloutRequest, scene=None):
+    """(trace, score) of one rollout; raises SceneError for a motion the arm cannot make.
+    scene: a task physics object of the request's environment (default: this process's
+    shared one; a thread running rollouts beside the trials needs its own)."""
     path = policy_path(request.task, request.weights)
-    scene = physics(request.task, request.environment)
+    scene = physics(request.task, request.environment) if scene is None else scene
     if request.density_kg_m3 is not None:
         scene.scene.set_air(request.density_kg_m3)
     try:

@@ -14,7 +14,7 @@ from typing import Callable
 
 from appliance.errors import UserError
 from appliance.trials import active_trial, dr_trial, incremental_trial, transfer_trial
-from appliance.trials.skill_tasks import BatchRunner, run_batch
+from appliance.trials.skill_tasks import BatchRunner, definition, run_batch
 from appliance.trials.trial_report import write_report
 from appliance.trials.trial_runner import OperatorOutcome, Progress, TrialContext, TrialControl, TrialStopped
 from appliance.trials.trial_store import TrialStore
@@ -27,10 +27,25 @@ KINDS = {
 }
 
 
+def grid_from_range(kind: str, task: str, low: float, high: float) -> tuple[float, ...]:
+    """The task's grid points within [low, high] cm (at least two)."""
+    if kind == dr_trial.KIND:
+        raise UserError("a dr trial takes task parameters, not a range")
+    low, high = sorted((float(low), float(high)))
+    grid = tuple(p for p in definition(task).parameter_grid if low <= p <= high)
+    if len(grid) < 2:
+        raise UserError(f"the range {low:g}-{high:g} cm holds fewer than two grid points of {task}")
+    return grid
+
+
 def make_settings(kind: str, **options):
-    """Validated settings of a kind from keyword options (None means the default)."""
+    """Validated settings of a kind from keyword options (None means the default);
+    grid_range=(low, high) in cm stands for the grid points within it."""
     if kind not in KINDS:
         raise UserError(f"unknown trial kind {kind!r}: use one of {', '.join(KINDS)}")
+    if options.get("grid_range") is not None:
+        options["grid"] = grid_from_range(kind, options["task"], *options["grid_range"])
+    options.pop("grid_range", None)
     cls = KINDS[kind][0]
     fields = set(cls.__dataclass_fields__)
     unknown = sorted(k for k, v in options.items() if v is not None and k not in fields)

@@ -186,7 +186,7 @@ def test_cli_refuses_bad_trial_options_with_a_message(tmp_path, capsys):
     for argv, message in ((["transfer", "--task", "basketball", "--source-env", "2", "--target-env", "2"], "same"),
                           (["incremental", "--task", "basketball", "--env", "9"], "environment must be 1-5"),
                           (["incremental", "--task", "ball-in-a-cup", "--start", "50"], "not on the grid"),
-                          (["dr", "--task", "ball-in-a-cup", "--range", "30", "35"], "--parameters")):
+                          (["dr", "--task", "ball-in-a-cup", "--range", "30", "35"], "not a range")):
         assert main(["trial", *argv, "--data-dir", str(tmp_path)]) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err

@@ -1,0 +1,104 @@
+"""The Trials tab in real headless Chromium against the REAL appliance (emulator at 1 kHz):
+a domain-randomisation trial started, paused, resumed and finished from the panel, and a
+transfer trial whose robot target rollouts are judged in the outcome dialog."""
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from browser import button, fill_number, open_panel, open_tab, take_control, wait_until  # noqa: E402
+from browser_extra import choose, only_client  # noqa: E402
+from conftest import ARTIFACTS  # noqa: E402
+from real_appliance import start_appliance  # noqa: E402
+
+from appliance.store import SessionStore  # noqa: E402
+from appliance.trials.trial_store import TrialStore  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def robot(tmp_path_factory):
+    app = start_appliance(tmp_path_factory.mktemp("appliance"))
+    yield app
+    app.stop()
+
+
+def test_a_trial_starts_pauses_resumes_and_finishes_from_the_trials_tab(robot, panel_factory, browser_context_factory):
+    panel = panel_factory(robot)
+    page = open_panel(browser_context_factory, panel.url)
+    try:
+        take_control(page)
+        open_tab(page, "Trials")
+        choose(page, "Task", "basketball")
+        choose(page, "Method", "dr")
+        fill_number(page, "Budget / search", 2)
+        button(page, "Start trial").click()
+        assert wait_until(lambda: robot.trials.status().rollouts >= 2, 120.0)
+        button(page, "Pause").click()
+        page.locator("code").filter(has_text="paused").first.wait_for(timeout=20_000)
+        held = robot.trials.status().rollouts
+        page.wait_for_timeout(1500)
+        assert robot.trials.status().rollouts <= held + 1      # at most the rollout already under way
+        button(page, "Resume").click()
+        assert wait_until(lambda: robot.trials.status().state == "complete", 300.0), robot.trials.status()
+        page.locator("code").filter(has_text="complete").first.wait_for(timeout=20_000)
+        status = robot.trials.status()
+        with TrialStore(robot.data_dir) as store:
+            rollouts = store.rollouts(status.trial_id)
+        assert len(rollouts) == 3 * (2 + 5) == status.rollouts    # 3 parameters: 2 searched, 5 envs tested
+        assert Path(status.report_path).is_file()
+        page.get_by_text("rollout at").first.wait_for(timeout=30_000)  # the 3D view replayed a rollout
+        _, session = only_client(panel)
+        assert session.trials_tab._scenes["basketball"] is not None
+        page.screenshot(path=str(ARTIFACTS / "appliance_trials_dr.png"))
+    finally:
+        page.close()
+
+
+@pytest.mark.slow  # a source model is learned first: minutes on a loaded 2-core machine
+def test_robot_target_rollouts_are_judged_in_the_outcome_dialog(robot, panel_factory, browser_context_factory):
+    panel = panel_factory(robot)
+    page = open_panel(browser_context_factory, panel.url)
+    try:
+        take_control(page)
+        open_tab(page, "Trials")
+        choose(page, "Task", "ball-in-a-cup")
+        choose(page, "Method", "transfer")
+        choose(page, "Source env", "1")
+        choose(page, "Target env", "1")
+        choose(page, "Target", "operator")
+        fill_number(page, "Budget / search", 10)
+        fill_number(page, "Range from (cm)", 36)
+        fill_number(page, "Range to (cm)", 38)
+        button(page, "Start trial").click()
+        answered = 0
+        while robot.trials.status().state != "complete":
+            assert wait_until(lambda: robot.trials.pending_outcome() is not None
+                              or robot.trials.status().state in ("complete", "failed"), 300.0)
+            if robot.trials.status().state == "failed":
+                pytest.fail(robot.trials.status().message)
+            if robot.trials.pending_outcome() is None:
+                continue
+            seq = robot.trials.pending_outcome().seq
+            page.get_by_text(f"Outcome of target rollout {seq + 1}").wait_for(timeout=20_000)
+            if answered == 0:
+                fill_number(page, "Miss distance (cm)", 8)
+                button(page, "Missed").click()
+            else:
+                button(page, "Ball in").click()
+            answered += 1
+            assert wait_until(lambda: (robot.trials.pending_outcome() or None) is None
+                              or robot.trials.pending_outcome().seq != seq, 20.0)
+        status = robot.trials.status()
+        with TrialStore(robot.data_dir) as store:
+            by_operator = [r for r in store.rollouts(status.trial_id) if r.source == "operator"]
+            trial = store.trial(status.trial_id)
+        assert len(by_operator) == answered >= 6       # 3 direct-use evaluations, then the target walk
+        assert not by_operator[0].success and by_operator[0].info["miss_distance_cm"] == 8.0
+        with SessionStore(robot.data_dir) as store:
+            entries = [e for e in store.current_operator_entries(kind="trial_outcome") if e.session_id == trial.session_id]
+        assert len(entries) == answered and all(e.operator == "panel" for e in entries)
+        page.screenshot(path=str(ARTIFACTS / "appliance_trials_operator.png"))
+    finally:
+        page.close()
