@@ -46,6 +46,7 @@ class IncrementalSettings:
     compare_budget: int = 50            # rollouts per comparison run (thesis: 50)
     cma_popsize: int = 7                # thesis: 7 noise vectors per CMA update
     isolated: bool = True
+    isolated_at: float | None = None    # always compared here (default: start + 3 steps, 40 cm / 210 cm)
     grid: tuple[float, ...] | None = None
     criterion: str = DEFAULT_CRITERION
 
@@ -55,6 +56,12 @@ class IncrementalSettings:
         grid = d.parameter_grid if self.grid is None else tuple(float(g) for g in self.grid)
         if start not in grid:
             raise UserError(f"start parameter {start:g} is not on the grid {grid[0]:g}..{grid[-1]:g}")
+        isolated_at = self.isolated_at
+        if isolated_at is None:
+            index = min(grid.index(start) + 3, len(grid) - 1)
+            isolated_at = grid[index] if grid[index] != start else None
+        elif isolated_at not in grid:
+            raise UserError(f"the isolated-learning parameter {isolated_at:g} is not on the grid")
         if not 1 <= self.environment <= len(d.environment_densities):
             raise UserError(f"environment must be 1-{len(d.environment_densities)}, got {self.environment}")
         for name in ("budget", "initial_budget", "replications", "compare_budget", "cma_popsize"):
@@ -62,7 +69,7 @@ class IncrementalSettings:
                 raise UserError(f"{name.replace('_', ' ')} must be >= 1, got {getattr(self, name)}")
         if self.compare_repeats < 0:
             raise UserError(f"compare repeats must be >= 0, got {self.compare_repeats}")
-        return dataclasses.replace(self, start=start, grid=grid)
+        return dataclasses.replace(self, start=start, grid=grid, isolated_at=isolated_at)
 
     def to_dict(self) -> dict:
         return {**dataclasses.asdict(self), "kind": KIND}
@@ -116,10 +123,41 @@ def run(context: TrialContext, settings: IncrementalSettings) -> dict:
                         + f", orders {list(report.orders)}, g = {evaluation.capability:g}")
         steps.append(step)
         context.add_event("step", step)
+    versus = None
+    if s.isolated and s.isolated_at is not None:
+        versus = incremental_versus_isolated(context, s, learner, isolated, w_start, steps)
     return {"kind": KIND, "settings": s.to_dict(), "initial_returns": initial_returns, "initial_success": ok,
             "steps": steps, "generalisation": curve, "final": evaluation.to_dict(),
             "orders": list(learner.model.orders), "exploration_comparison": comparison,
+            "incremental_versus_isolated": versus,
             "database": {"parameters": [float(p[0]) for p in database.parameters]}}
+
+
+def incremental_versus_isolated(context: TrialContext, s: IncrementalSettings, learner, isolated, w_start,
+                                steps: list[dict]) -> dict:
+    """Rollouts to learn `isolated_at` incrementally (the walk's count there, or a new step
+    of the learner if the walk did not reach it) and from the start policy alone."""
+    d = definition(s.task)
+    parameter = s.isolated_at
+    step = next((x for x in steps if x["parameter"] == parameter), None)
+    if step is None:
+        learner.task.phase = f"search {parameter:g}"
+        before = learner.total_rollouts
+        report = learner.learn(parameter)
+        step = {"parameter": parameter, "rollouts": learner.total_rollouts - before,
+                "search_success": report.search_success, "predicted_success": report.predicted_success}
+    if "isolated_rollouts" not in step:
+        isolated.task.phase = f"isolated {parameter:g}"
+        result = power_search(isolated.task, parameter, w_start, isolated.exploration_covariance(parameter),
+                              s.budget, weights_shape=d.weights_shape, seed=context.seed * 31 + 999)
+        step = {**step, "isolated_rollouts": result.rollouts, "isolated_success": result.success}
+    versus = {"parameter": parameter, "incremental_rollouts": step["rollouts"],
+              "incremental_success": bool(step["predicted_success"] or step["search_success"]),
+              "isolated_rollouts": step["isolated_rollouts"], "isolated_success": step["isolated_success"]}
+    context.add_event("incremental_versus_isolated", versus)
+    context.say(f"at {parameter:g}: {versus['incremental_rollouts']} rollouts incrementally, "
+                f"{versus['isolated_rollouts']} from the start policy alone")
+    return versus
 
 
 def _curve_point(context: TrialContext, database: SkillDatabase, learner, evaluation) -> dict:
