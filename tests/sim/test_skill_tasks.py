@@ -170,3 +170,25 @@ def test_a_rollout_replays_to_an_mcap_file_foxglove_and_ros2_readers_decode(tmp_
     assert tools == len(trace.times) == 3000
     assert metadata["rollout"]["task"] == "ball-in-a-cup" and metadata["rollout"]["seed"] == "3"
     assert float(metadata["rollout"]["reward"]) == result.reward
+
+
+def test_the_basket_height_is_the_second_task_parameter():
+    w = demonstration_dmp("basketball").weights
+    level = simulate(RolloutRequest("basketball", w, 180.0, 1, 0))[1].info
+    raised = simulate(RolloutRequest("basketball", w, (180.0, 30.0), 1, 0))[1].info
+    assert raised["crossing_time_s"] < level["crossing_time_s"]        # a higher rim plane is crossed earlier
+    assert raised["crossing_x_m"] < level["crossing_x_m"]
+    assert simulate(RolloutRequest("basketball", w, (180.0, 0.0), 1, 0))[1].info == level
+
+
+def test_a_batch_runs_the_same_in_another_process():
+    import pickle
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    requests = [RolloutRequest("ball-in-a-cup", demonstration_dmp("ball-in-a-cup").weights, 36.0, 3, 11),
+                RolloutRequest("basketball", demonstration_dmp("basketball").weights, 200.0, 4, 12, 2.5)]
+    assert pickle.loads(pickle.dumps(requests[1])).density_kg_m3 == 2.5
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+        remote = pool.submit(run_batch, requests).result(timeout=300)
+    assert remote == run_batch(requests)
