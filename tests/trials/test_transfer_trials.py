@@ -190,3 +190,45 @@ def test_cli_refuses_bad_trial_options_with_a_message(tmp_path, capsys):
         assert main(["trial", *argv, "--data-dir", str(tmp_path)]) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err
+
+
+def test_the_trial_service_pauses_resumes_and_takes_the_operators_outcomes(tmp_path):
+    from appliance.trials.trial_service import TrialService
+
+    service = TrialService(tmp_path)
+    with pytest.raises(UserError, match="no trial is running"):
+        service.pause()
+    with pytest.raises(UserError, match="no target rollout"):
+        service.enter_outcome("y")
+    service.start("transfer", "ball-in-a-cup", {"grid_range": (36, 38), "target": "operator", "source_environment": 1,
+                                                "target_environment": 1, "budget": 3, "initial_budget": 40, "seed": 8})
+    with pytest.raises(UserError, match="still running"):
+        service.start("dr", "basketball", {"budget": 2})
+    service.pause()
+    assert service.status().state == "paused"
+    paused_at = service.status().rollouts
+    time.sleep(0.5)
+    assert service.status().rollouts <= paused_at + 1
+    service.resume()
+    answered = []
+    deadline = time.monotonic() + 240
+    while service.status().state not in ("complete", "failed") and time.monotonic() < deadline:
+        pending = service.pending_outcome()
+        if pending is None:
+            time.sleep(0.02)
+            continue
+        with pytest.raises(UserError, match="not understood"):
+            service.enter_outcome("perhaps")
+        service.enter_outcome("n 5" if not answered else "y")
+        answered.append(pending.seq)
+        while service.pending_outcome() is not None and service.pending_outcome().seq == pending.seq:
+            time.sleep(0.01)
+    status = service.wait(10)
+    assert status.state == "complete", status.message
+    assert len(answered) >= 6 and Path(status.report_path).is_file()
+    points = service.rewards()
+    assert [p.seq for p in points] == list(range(status.rollouts))
+    assert service.latest_rollout() is not None and service.latest_evaluation()["grid"]
+    replay = service.replay(service.latest_rollout())
+    assert replay.q.shape == (3000, 7) and replay.ball_position.shape == (3000, 3)
+    assert service.trials()[0]["status"] == "complete"
