@@ -18,9 +18,11 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.optimize
 
 from appliance.errors import UserError
-from appliance.learning import RewardModel, SkillDatabase, eisp_scores, fit_learning_rate_model
+from appliance.learning import (LearningError, LearningRateModel, RewardModel, SkillDatabase, eisp_scores,
+                                fit_learning_rate_model)
 from appliance.trials.skill_models import DEFAULT_CRITERION, LearnerSettings, make_learner
 from appliance.trials.skill_tasks import definition
 from appliance.trials.trial_runner import TrialContext, initial_policy
@@ -71,6 +73,29 @@ def learning_rate_rewards(returns: list[float], per_update: int) -> list[float]:
     return [float(best[k]) for k in ends]
 
 
+def learning_rate_model(rates: list[float]) -> LearningRateModel:
+    """The core's fit of phi(t) = c - exp(a (t - b)); where it fails (a nearly linear rise
+    leaves c unbounded and curve_fit runs out of evaluations), the same least-squares fit
+    with c bounded to [max reward, 1]: these rewards, exp(-alpha d^2), never exceed 1."""
+    try:
+        return fit_learning_rate_model(rates)
+    except LearningError:
+        r = np.asarray(rates, dtype=float)
+        t = np.arange(r.size, dtype=float)
+        top = max(float(r.max()), 1e-6)
+        c0 = min(1.0, top + 0.05)
+        a0 = -1.0 / max(r.size / 3.0, 1.0)
+        b0 = np.log(max(c0 - r[0], 1e-9)) / -a0
+        try:
+            (a, b, c), _ = scipy.optimize.curve_fit(lambda x, a, b, c: c - np.exp(a * (x - b)), t, r,
+                                                    p0=[a0, b0, c0], bounds=([-np.inf, -np.inf, top], [-1e-9, np.inf, 1.0 + 1e-9]),
+                                                    maxfev=20000)
+        except RuntimeError as error:
+            raise UserError(f"the learning-rate model does not fit the initial task's rewards {np.round(r, 3).tolist()}: "
+                            f"{error}") from None
+        return LearningRateModel(float(a), float(b), float(c))
+
+
 def run(context: TrialContext, settings: ActiveSettings) -> dict:
     s = settings
     grid = np.array(s.grid)
@@ -78,7 +103,7 @@ def run(context: TrialContext, settings: ActiveSettings) -> dict:
     rates = learning_rate_rewards(returns, s.rollouts_per_update)
     if len(rates) < 3:   # converged within two updates: pad with the converged value
         rates = rates + [rates[-1]] * (3 - len(rates))
-    rate_model = fit_learning_rate_model(rates)
+    rate_model = learning_rate_model(rates)
     context.add_event("learning_rate_model", {"rewards": rates, "a": rate_model.a, "b": rate_model.b, "c": rate_model.c})
     runs = {selection: [] for selection in SELECTIONS}
     for run_index in range(s.runs):
