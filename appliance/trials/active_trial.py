@@ -25,7 +25,7 @@ from appliance.learning import (LearningError, LearningRateModel, RewardModel, S
                                 fit_learning_rate_model)
 from appliance.trials.skill_models import DEFAULT_CRITERION, LearnerSettings, make_learner
 from appliance.trials.skill_tasks import definition
-from appliance.trials.trial_runner import TrialContext, initial_policy
+from appliance.trials.trial_runner import TrialContext, initial_policy, start_and_grid
 
 KIND = "active"
 SELECTIONS = ("active", "random")
@@ -49,10 +49,7 @@ class ActiveSettings:
 
     def validated(self) -> "ActiveSettings":
         d = definition(self.task)
-        start = d.start_parameter if self.start is None else float(self.start)
-        grid = d.parameter_grid if self.grid is None else tuple(float(g) for g in self.grid)
-        if start not in grid:
-            raise UserError(f"start parameter {start:g} is not on the grid {grid[0]:g}..{grid[-1]:g}")
+        start, grid = start_and_grid(self.task, self.start, self.grid)
         for name in ("runs", "updates", "delta", "rollouts_per_update", "initial_budget", "replications"):
             if getattr(self, name) < 1:
                 raise UserError(f"{name.replace('_', ' ')} must be >= 1, got {getattr(self, name)}")

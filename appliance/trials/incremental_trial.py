@@ -27,7 +27,7 @@ from appliance.learning import CMABaseline, SkillDatabase, mann_whitney_less, po
 from appliance.trials.skill_models import (DEFAULT_CRITERION, LearnerSettings, covariance_summary,
                                            exploration_covariances, make_learner)
 from appliance.trials.skill_tasks import RolloutRequest, definition
-from appliance.trials.trial_runner import TrialContext, initial_policy, walk_outward
+from appliance.trials.trial_runner import TrialContext, initial_policy, start_and_grid, walk_outward
 
 KIND = "incremental"
 COMPARED = ("EB", "UN", "PN", "CMA")
@@ -52,10 +52,7 @@ class IncrementalSettings:
 
     def validated(self) -> "IncrementalSettings":
         d = definition(self.task)
-        start = d.start_parameter if self.start is None else float(self.start)
-        grid = d.parameter_grid if self.grid is None else tuple(float(g) for g in self.grid)
-        if start not in grid:
-            raise UserError(f"start parameter {start:g} is not on the grid {grid[0]:g}..{grid[-1]:g}")
+        start, grid = start_and_grid(self.task, self.start, self.grid)
         isolated_at = self.isolated_at
         if isolated_at is None:
             index = min(grid.index(start) + 3, len(grid) - 1)

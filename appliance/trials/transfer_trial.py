@@ -24,7 +24,7 @@ from appliance.errors import UserError
 from appliance.learning import SkillDatabase, fit_selected_gpdmp, power_search, transfer_gpdmp
 from appliance.trials.skill_models import DEFAULT_CRITERION, LearnerSettings, make_learner
 from appliance.trials.skill_tasks import RolloutRequest, definition
-from appliance.trials.trial_runner import TrialContext, initial_policy, walk_outward
+from appliance.trials.trial_runner import TrialContext, initial_policy, start_and_grid, walk_outward
 
 KIND = "transfer"
 TARGETS = ("simulation", "operator")
@@ -48,10 +48,7 @@ class TransferSettings:
 
     def validated(self) -> "TransferSettings":
         d = definition(self.task)
-        start = d.start_parameter if self.start is None else float(self.start)
-        grid = d.parameter_grid if self.grid is None else tuple(float(g) for g in self.grid)
-        if start not in grid:
-            raise UserError(f"start parameter {start:g} is not on the grid {grid[0]:g}..{grid[-1]:g}")
+        start, grid = start_and_grid(self.task, self.start, self.grid)
         for env in (self.source_environment, self.target_environment):
             if not 1 <= env <= len(d.environment_densities):
                 raise UserError(f"environments must be 1-{len(d.environment_densities)}, got {env}")

@@ -113,6 +113,11 @@ class TrialContext:
         self._event_seq = 0
 
     @property
+    def stored_rollouts(self) -> int:
+        """Rollouts found in the store when the trial was opened (a resumed trial replays them)."""
+        return len(self._stored)
+
+    @property
     def rollouts_so_far(self) -> int:
         return self._seq
 
@@ -231,12 +236,10 @@ class RecordedTask:
         self.environment = int(environment)
         self.phase = phase
         self.by_operator = by_operator
-        self.density_kg_m3: Callable[[], float] | None = None   # domain randomisation: a draw per rollout
 
     def rollout(self, weights, task_parameter) -> Outcome:
         w = np.asarray(weights, dtype=float).reshape(self.definition.weights_shape)
-        density = None if self.density_kg_m3 is None else float(self.density_kg_m3())
-        request = RolloutRequest(self.name, w, _parameter(task_parameter), self.environment, 0, density)
+        request = RolloutRequest(self.name, w, _parameter(task_parameter), self.environment, 0)
         return self.context.run(self.phase, [request], self.by_operator)[0].outcome()
 
 
@@ -264,6 +267,16 @@ def initial_policy(context: TrialContext, task: str, environment: int, parameter
                           weights_shape=dmp.weights.shape, seed=context.seed)
     context.say(f"initial policy: {'success' if result.success else 'NO success'} after {result.rollouts} rollouts")
     return result.weights, list(result.returns), result.success
+
+
+def start_and_grid(task: str, start: float | None, grid) -> tuple[float, tuple[float, ...]]:
+    """The start parameter and the grid of a trial (defaults: the task's), checked."""
+    d = definition(task)
+    start = d.start_parameter if start is None else float(start)
+    grid = d.parameter_grid if grid is None else tuple(float(g) for g in grid)
+    if start not in grid:
+        raise UserError(f"start parameter {start:g} is not on the grid {grid[0]:g}..{grid[-1]:g}")
+    return start, grid
 
 
 def walk_outward(grid: Sequence[float], start: float) -> list[float]:

@@ -82,7 +82,7 @@ def run_trial(data_dir: str | Path, kind: str, settings, new: bool = False, prog
         context = TrialContext(store, trial, say, control, runner, None, listener)
         if operator is not None:
             context.operator = operator(context)
-        stored = len(context._stored)
+        stored = context.stored_rollouts
         say(f"trial {trial.id} ({kind}, {settings.task}): " + (f"resuming, {stored} rollouts stored" if resumed else "new"))
         if on_start is not None:
             on_start(context)

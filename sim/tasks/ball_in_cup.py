@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.tasks.scene import ArmScene, SceneError, build_model
+from sim.tasks.scene import ArmScene, SceneError, build_model, environment_density
 
 TASK_NAME = "ball-in-a-cup"
 #: Air density of environments 1-5 (thesis 6.2.4), kg/m^3; environment 1 is air.
@@ -122,12 +122,8 @@ class BallInCupPhysics:
     """The ball-in-a-cup scene in one environment (1-5, or an explicit air density)."""
 
     def __init__(self, environment: int = 1, density_kg_m3: float | None = None):
-        if density_kg_m3 is None:
-            if environment not in range(1, len(ENVIRONMENT_DENSITIES) + 1):
-                raise SceneError(f"ball-in-a-cup environment must be 1-{len(ENVIRONMENT_DENSITIES)}, got {environment}")
-            density_kg_m3 = ENVIRONMENT_DENSITIES[environment - 1]
         self.environment = environment
-        self.density_kg_m3 = float(density_kg_m3)
+        self.density_kg_m3 = environment_density(TASK_NAME, environment, ENVIRONMENT_DENSITIES, density_kg_m3)
         self.home_q = cup_joint_angles(np.array([HOME_CUP_YZ_M]))[0]
         self.scene = ArmScene(build_model("scene_ball_in_cup.xml", "tool_cup.xml"), self.home_q)
         self.scene.set_air(self.density_kg_m3)

@@ -42,6 +42,16 @@ class SceneError(ValueError):
     """A task scene that cannot be built or a bad input to it."""
 
 
+def environment_density(task: str, environment: int, densities: tuple[float, ...],
+                        density_kg_m3: float | None) -> float:
+    """The air density (kg/m^3) of environment 1..len(densities), unless given explicitly."""
+    if density_kg_m3 is not None:
+        return float(density_kg_m3)
+    if environment not in range(1, len(densities) + 1):
+        raise SceneError(f"{task} environment must be 1-{len(densities)}, got {environment}")
+    return float(densities[environment - 1])
+
+
 def build_model(scene_file: str, tool_file: str) -> mujoco.MjModel:
     """Compile sim/models/<scene_file> with the planing tool replaced by <tool_file>, joint
     position actuators on the seven arm joints and gravity compensation on arm and tool."""
