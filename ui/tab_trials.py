@@ -26,7 +26,7 @@ log = logging.getLogger(__name__)
 TASKS = ("ball-in-a-cup", "basketball")
 METHODS = ("incremental", "active", "transfer", "dr")
 ENVIRONMENTS = ("1", "2", "3", "4", "5")
-SCENE_OFFSET_M = (0.0, -1.6, 0.0)    # the trial's scene stands beside the live robot
+SCENE_OFFSET_M = (1.3, 1.0, 0.0)     # the trial's scene stands to the right of the live robot (initial camera)
 POLL_S = 0.5
 REPLAY_FPS = 12.0
 
@@ -160,9 +160,9 @@ class TrialsTab:
 
     def _look(self) -> None:
         x, y, z = SCENE_OFFSET_M
-        for camera in [self.ctx.client.camera]:
-            camera.position = (x + 1.6, y - 1.2, z + 1.0)
-            camera.look_at = (x, y + 0.4, z + 0.5)
+        camera = self.ctx.client.camera
+        camera.position = (x + 1.6, y - 1.2, z + 1.0)
+        camera.look_at = (x, y + 0.4, z + 0.5)
 
     # --- updates -----------------------------------------------------------------------------
     def _loop(self) -> None:
