@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Callable
 
 from appliance.errors import UserError
+from appliance.learning import LearningError
 from appliance.trials import active_trial, dr_trial, incremental_trial, transfer_trial
 from appliance.trials.skill_tasks import BatchRunner, definition, run_batch
 from appliance.trials.trial_report import write_report
@@ -91,6 +92,9 @@ def run_trial(data_dir: str | Path, kind: str, settings, new: bool = False, prog
         except TrialStopped:
             say(f"trial {trial.id} stopped after {context.rollouts_so_far} rollouts; the same command resumes it")
             return TrialOutcome(trial.id, "stopped", resumed, None, None, context.replayed, context.executed)
+        except LearningError as error:   # a numerical failure of the learning core: stored rollouts stay
+            raise UserError(f"trial {trial.id} stopped after {context.rollouts_so_far} rollouts: the learning core "
+                            f"refused: {error}") from None
         report = write_report(store, store.trial(trial.id), data_dir, result)
         store.finish_trial(trial.id, "complete", str(report))
         say(f"trial {trial.id} complete: {context.rollouts_so_far} rollouts ({context.replayed} replayed from the "
