@@ -4,7 +4,7 @@ ball-in-a-cup and basketball tasks in MuJoCo (thesis chapters 5 and 6).
     appliance trial incremental|active|transfer|dr --task ball-in-a-cup|basketball
         [--env N] [--source-env N --target-env M] [--target simulation|operator]
         [--seed S] [--start L] [--budget K] [--replications R] [--repeats N] [--runs N]
-        [--updates N] [--target-samples N] [--range MIN MAX] [--new] [--data-dir DIR]
+        [--updates N] [--target-samples N] [--range MIN MAX] [--criterion C] [--new] [--data-dir DIR]
 
 Every rollout and database entry is stored in the session store as it happens; progress
 goes to stderr, the report's path (JSON; SVG/PNG figures beside it) to stdout. Killed or
@@ -61,13 +61,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--range", type=float, nargs=2, default=None, metavar=("MIN", "MAX"), dest="grid_range",
                         help="the task-parameter range (cm) to learn and evaluate over (default: the whole "
                              "29-43 / 120-240 cm)")
+    parser.add_argument("--criterion", choices=("default", "bm", "loo", "bic", "aic"), default=None,
+                        help="order selection of the skill model (default: the learning core's default)")
     parser.add_argument("--new", action="store_true", help="start a new trial even if an unfinished one matches")
     return parser
 
 
 _OPTIONS = ("task", "environment", "source_environment", "target_environment", "target", "seed", "start", "budget",
             "initial_budget", "replications", "compare_repeats", "compare_budget", "runs", "updates",
-            "target_samples", "parameters")
+            "target_samples", "parameters", "criterion")
 
 
 def run(args: argparse.Namespace) -> int:
