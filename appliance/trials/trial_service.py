@@ -82,6 +82,7 @@ class TrialService:
         self._answered = threading.Event()
         self._version = 0
         self._replay_lock = threading.Lock()
+        self._status_lock = threading.Lock()
         self._replay_scenes: dict = {}
 
     # --- starting and controlling ------------------------------------------------------
@@ -243,7 +244,8 @@ class TrialService:
         return ask
 
     def _set(self, **changes) -> None:
-        self._status = TrialStatus(**{**self._status.__dict__, **changes})
+        with self._status_lock:      # the trial thread and the panel's threads both change it
+            self._status = TrialStatus(**{**self._status.__dict__, **changes})
         self._bump()
 
     def _bump(self) -> None:
