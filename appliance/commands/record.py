@@ -17,7 +17,6 @@ import time
 from appliance import emulation
 from appliance.config import resolve_data_dir
 from appliance.errors import UserError
-from appliance.service import Appliance
 
 
 def add_parser(subparsers) -> None:
@@ -46,6 +45,10 @@ def run(args: argparse.Namespace) -> int:
             preset(args.board)  # the demonstrator planes a preset board: refused before anything starts
         except PlaningInputError as exc:
             raise UserError(f"--board: {exc}") from None
+    # Imported only now: it pulls in the recorder, calibration and SciPy (seconds
+    # of start-up that a refused command line should not cost).
+    from appliance.service import Appliance
+
     data_dir = resolve_data_dir(args.data_dir)
     with Appliance(config, data_dir, lockstep=bool(args.demonstrator) or None) as app:
         app.set_mode("hold")
