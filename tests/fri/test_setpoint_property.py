@@ -7,9 +7,10 @@ the arm, e-stop, reset), KRC behaviour (MON/CMD, drives on/off, quality,
 controller, a commanded pose or FRI offset that jumps near or far or turns,
 a measured pose that jumps plausibly or implausibly or drifts every cycle, a contact force
 beyond stop_force_n, perfect tracking on or off, lost datagrams, a silence
-long enough to lose the link) and hostile datagrams (from a foreign socket,
-and forged from the KRC's own address with the next sequence number), and
-runs them against a real FriLink over loopback UDP.
+long enough to lose the link) and hostile datagrams (from a foreign socket;
+forged from the KRC's own address with the next sequence number, one or a
+run of them), and runs them against a real FriLink over loopback UDP; the
+KRC's sequence counter crosses its u16 wrap in every run.
 
 Every answer is judged against the measurement it answers (found by the
 answer's reflSeqCount: a dropped or delayed datagram shifts which one that
@@ -74,6 +75,7 @@ actions = st.one_of(
     st.tuples(st.just("silence"), st.sampled_from([0, 40, 30000])),  # link loss; then the sequence moved on
     st.tuples(st.just("foreign"), st.booleans()),  # True: the far MON pose, else a copy
     st.tuples(st.just("forged"), st.sampled_from([0.0, 0.003, 0.3])),  # MON from the KRC's address, cmd offset
+    st.tuples(st.just("forged_run"), st.sampled_from([0.003, 0.3])),  # QUIET_CYCLES + 2 of them in a row
     st.tuples(st.just("cycles"), st.integers(1, 80)),
 )
 
@@ -129,6 +131,7 @@ class Session:
 
     def __init__(self):
         self.bench = LinkBench(LinkConfig(listen_port=0, limits=LIMITS))
+        self.bench.krc.seq = 0x10000 - 36  # every sequence crosses the u16 wrap of sendSeqCount
         self.foreign = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.foreign.bind(("127.0.0.1", 0))
         self.foreign.setblocking(False)
@@ -223,6 +226,10 @@ class Session:
             self._foreign(value)
         elif kind == "forged":
             self._forged(value)
+        elif kind == "forged_run":
+            for _ in range(QUIET_CYCLES + 2):
+                self._forged(value)
+                self.poll()
         return value if kind == "cycles" else 1
 
     def _execute(self, how: str) -> None:
