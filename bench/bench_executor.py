@@ -12,8 +12,14 @@ of Ray (a rollout that does nothing, one worker, one rollout at a time, minus
 the same in-process). The 1-minute load average before and after is printed:
 on a shared machine other work takes cores from the pool.
 
-    .venv/bin/python bench/bench_executor.py [--task planing-mujoco|planing-cutting|MODULE:FACTORY]
-                                             [--kwargs JSON] [--rollouts 16] [--no-ray]
+    .venv/bin/python bench/bench_executor.py [--task planing-mujoco|planing-cutting|ball-in-a-cup|basketball|
+                                                     MODULE:FACTORY ...] [--kwargs JSON] [--rollouts 16] [--no-ray]
+
+Default: the planing stroke (MuJoCo) and ball-in-a-cup, one after the other.
+
+ball-in-a-cup and basketball are the transfer trials' tasks (appliance.trials.skill_tasks,
+environment 1, 37 cm / 180 cm) from their imitated weights plus 2 % noise (no motion out of
+reach: a refused rollout costs nothing and would inflate the rate; the count is printed).
 
 A MODULE:FACTORY task (e.g. ball-in-a-cup from sim/tasks) is built from --kwargs and
 run with --weights-shape zeros plus noise.
@@ -33,20 +39,30 @@ from appliance.executor.processes import ProcessExecutor
 NULL_TASK = TaskSpec("appliance.learning.tasks:PolynomialSkillTask", {"coefficients": [[0.0]]})
 
 
-def _task(args) -> tuple[TaskSpec, np.ndarray]:
+SKILL_TASKS = {"ball-in-a-cup": 37.0, "basketball": 180.0}
+
+
+def _task(args) -> tuple[TaskSpec, np.ndarray, float | None, float]:
+    """(spec, weights, task parameter, relative noise scale) of the benchmarked task."""
     if args.task in ("planing-mujoco", "planing-cutting"):
         from appliance.trials.simulated_planing import planing_task_spec
 
-        return planing_task_spec(args.board, args.task.split("-")[1], seed=0)
+        return (*planing_task_spec(args.board, args.task.split("-")[1], seed=0), None, 0.2)
+    if args.task in SKILL_TASKS:
+        from appliance.trials.skill_tasks import demonstration_dmp
+
+        spec = TaskSpec("appliance.trials.skill_tasks:SkillTask", {"task": args.task, "environment": 1})
+        return spec, demonstration_dmp(args.task).weights, SKILL_TASKS[args.task], 0.02
     shape = tuple(json.loads(args.weights_shape))
-    return TaskSpec(args.task, json.loads(args.kwargs)), np.zeros(shape)
+    return TaskSpec(args.task, json.loads(args.kwargs)), np.zeros(shape), None, 0.2
 
 
-def _requests(spec: TaskSpec, weights: np.ndarray, count: int, scale: float, stream: int) -> list[RolloutRequest]:
+def _requests(spec: TaskSpec, weights: np.ndarray, count: int, scale: float, stream: int,
+              parameter: float | None = None) -> list[RolloutRequest]:
     rng = np.random.default_rng([7, stream])
     noise_scale = scale * (np.abs(weights) + 1e-3)
     seeds = rollout_seeds(3, stream, count)
-    return [RolloutRequest(k, spec, weights + noise_scale * rng.standard_normal(weights.shape), None, seeds[k])
+    return [RolloutRequest(k, spec, weights + noise_scale * rng.standard_normal(weights.shape), parameter, seeds[k])
             for k in range(count)]
 
 
@@ -76,16 +92,22 @@ def _overhead_ms(executor, count: int) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--task", default="planing-mujoco")
+    parser.add_argument("--task", nargs="+", default=["planing-mujoco", "ball-in-a-cup"],
+                        help="one or more tasks, each benchmarked on every back end in turn")
     parser.add_argument("--board", default="A")
     parser.add_argument("--kwargs", default="{}", help="JSON keyword arguments of a MODULE:FACTORY task")
     parser.add_argument("--weights-shape", default="[1, 14]", help="JSON shape of a MODULE:FACTORY task's weights")
     parser.add_argument("--rollouts", type=int, default=None, help="rollouts per back end (default 16; 200 cutting)")
     parser.add_argument("--no-ray", action="store_true", help="skip the Ray back end")
     args = parser.parse_args()
+    for index, task in enumerate(args.task):
+        _bench_task(argparse.Namespace(**{**vars(args), "task": task}), overheads=index == 0)
+
+
+def _bench_task(args, overheads: bool) -> None:
     count = args.rollouts or (200 if args.task == "planing-cutting" else 16)
     name = args.task.replace("-", "_").replace(":", "_").replace(".", "_")
-    spec, weights = _task(args)
+    spec, weights, parameter, scale = _task(args)
     start_load = os.getloadavg()[0]
     print(f"BENCH executor_loadavg_start {start_load:.2f} load ({os.cpu_count()} cores)")
     backends = [("inprocess", InProcessExecutor, 1), ("processes1", lambda: ProcessExecutor(1), 1),
@@ -95,16 +117,16 @@ def main() -> None:
             from appliance.executor.ray_backend import RayExecutor
             return RayExecutor("local", num_cpus=2)
         backends.append(("ray2", ray2, 2))
-    rates, outcomes, overheads, shares = {}, {}, {}, {}
+    rates, outcomes, overhead_ms, shares = {}, {}, {}, {}
     for label, make, workers in backends:
         executor = make()
         try:
-            executor.map(_requests(spec, weights, workers, 0.2, stream=99))  # warm-up: start, import, load
-            rates[label], wall, results = _timed(executor, _requests(spec, weights, count, 0.2, stream=1))
+            executor.map(_requests(spec, weights, workers, scale, 99, parameter))  # warm-up: start, import, load
+            rates[label], wall, results = _timed(executor, _requests(spec, weights, count, scale, 1, parameter))
             shares[label] = sum(r.cpu_seconds for r in results) / (wall * workers)
             outcomes[label] = [(r.outcome.cost, r.outcome.reward) for r in results]
-            if label in ("processes1", "ray2"):
-                overheads[label] = _overhead_ms(executor, 200 if label == "processes1" else 100)
+            if overheads and label in ("processes1", "ray2"):
+                overhead_ms[label] = _overhead_ms(executor, 200 if label == "processes1" else 100)
         finally:
             executor.close()
         print(f"BENCH executor_{name}_{label}_rollouts_per_s {rates[label]:.2f} rollouts/s ({workers} worker"
@@ -119,11 +141,15 @@ def main() -> None:
         # the speed-up had each worker had a core to itself as the baseline had its share
         print(f"BENCH executor_{name}_{label}_speedup_per_cpu_share "
               f"{speedup * shares['inprocess'] / shares[label]:.2f} x (load-normalised)")
+    if args.task in SKILL_TASKS:
+        refused = sum("refused" in (r.outcome.info or {}) for r in results)
+        print(f"BENCH executor_{name}_refused_rollouts {refused} of {count}")
     identical = all(outcomes[label] == outcomes["inprocess"] for label in outcomes)
     print(f"BENCH executor_{name}_outcomes_identical_across_backends {int(identical)} bool")
-    print(f"BENCH executor_processes_overhead_per_rollout {overheads['processes1']:.3f} ms")
-    if "ray2" in overheads:
-        print(f"BENCH executor_ray_overhead_per_rollout {overheads['ray2']:.3f} ms")
+    if "processes1" in overhead_ms:
+        print(f"BENCH executor_processes_overhead_per_rollout {overhead_ms['processes1']:.3f} ms")
+    if "ray2" in overhead_ms:
+        print(f"BENCH executor_ray_overhead_per_rollout {overhead_ms['ray2']:.3f} ms")
     end_load = os.getloadavg()[0]
     print(f"BENCH executor_loadavg_end {end_load:.2f} load")
     if max(start_load, end_load) > 0.5:

@@ -203,5 +203,6 @@ class SkillTask:
         self.calls += 1
         return self.seed * 1_000_003 + self.calls
 
-    def rollout(self, weights, task_parameter) -> Outcome:
-        return self.runner([self.request(weights, task_parameter)])[0].outcome()
+    def rollout(self, weights, task_parameter, seed: int | None = None) -> Outcome:
+        """One rollout; `seed` (e.g. from the rollout executor) instead of the next of this task's own."""
+        return self.runner([self.request(weights, task_parameter, seed)])[0].outcome()

@@ -181,14 +181,26 @@ def test_the_basket_height_is_the_second_task_parameter():
     assert simulate(RolloutRequest("basketball", w, (180.0, 0.0), 1, 0))[1].info == level
 
 
-def test_a_batch_runs_the_same_in_another_process():
+def test_a_rollout_runs_the_same_in_a_worker_process_of_the_rollout_executor():
     import pickle
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
+
+    from appliance.executor import RolloutRequest as ExecutorRequest
+    from appliance.executor import TaskSpec
+    from appliance.executor.processes import ProcessExecutor
 
     requests = [RolloutRequest("ball-in-a-cup", demonstration_dmp("ball-in-a-cup").weights, 36.0, 3, 11),
                 RolloutRequest("basketball", demonstration_dmp("basketball").weights, 200.0, 4, 12, 2.5)]
-    assert pickle.loads(pickle.dumps(requests[1])).density_kg_m3 == 2.5
-    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-        remote = pool.submit(run_batch, requests).result(timeout=300)
-    assert remote == run_batch(requests)
+    assert pickle.loads(pickle.dumps(requests[1])).density_kg_m3 == 2.5   # the trials' requests travel too
+    specs = {task: TaskSpec("appliance.trials.skill_tasks:SkillTask", {"task": task, "environment": env})
+             for task, env in (("ball-in-a-cup", 3), ("basketball", 4))}
+    batch = [ExecutorRequest(0, specs["ball-in-a-cup"], requests[0].weights, 36.0, 11),
+             ExecutorRequest(1, specs["basketball"], requests[1].weights, 200.0, 12)]
+    executor = ProcessExecutor(1)
+    try:
+        remote = [r.outcome for r in executor.map(batch)]
+    finally:
+        executor.close()
+    local = [SkillTask("ball-in-a-cup", 3).rollout(requests[0].weights, 36.0, seed=11),
+             SkillTask("basketball", 4).rollout(requests[1].weights, 200.0, seed=12)]
+    assert [(o.reward, o.success, o.info) for o in remote] == [(o.reward, o.success, o.info) for o in local]
+    assert local[0].reward == run_batch([requests[0]])[0].reward       # the executor's seed is the rollout's
