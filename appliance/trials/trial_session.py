@@ -44,6 +44,8 @@ def make_settings(kind: str, **options):
     grid_range=(low, high) in cm stands for the grid points within it."""
     if kind not in KINDS:
         raise UserError(f"unknown trial kind {kind!r}: use one of {', '.join(KINDS)}")
+    if options.get("seed") is not None and int(options["seed"]) < 0:
+        raise UserError(f"the seed must be a non-negative integer, got {options['seed']}")
     if options.get("grid_range") is not None:
         options["grid"] = grid_from_range(kind, options["task"], *options["grid_range"])
     options.pop("grid_range", None)

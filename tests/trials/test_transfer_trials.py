@@ -186,7 +186,11 @@ def test_cli_refuses_bad_trial_options_with_a_message(tmp_path, capsys):
     for argv, message in ((["transfer", "--task", "basketball", "--source-env", "2", "--target-env", "2"], "same"),
                           (["incremental", "--task", "basketball", "--env", "9"], "environment must be 1-5"),
                           (["incremental", "--task", "ball-in-a-cup", "--start", "50"], "not on the grid"),
-                          (["dr", "--task", "ball-in-a-cup", "--range", "30", "35"], "not a range")):
+                          (["dr", "--task", "ball-in-a-cup", "--range", "30", "35"], "not a range"),
+                          (["incremental", "--task", "ball-in-a-cup", "--seed", "-1"], "non-negative"),
+                          (["transfer", "--task", "ball-in-a-cup", "--env", "3"], "no option environment"),
+                          (["dr", "--task", "basketball", "--parameters", "1000"], "outside 120..240"),
+                          (["active", "--task", "basketball", "--runs", "0"], "runs must be >= 1")):
         assert main(["trial", *argv, "--data-dir", str(tmp_path)]) == 2
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err

@@ -1,6 +1,7 @@
 """The Trials tab in real headless Chromium against the REAL appliance (emulator at 1 kHz):
-a domain-randomisation trial started, paused, resumed and finished from the panel, and a
-transfer trial whose robot target rollouts are judged in the outcome dialog."""
+a mistaken range refused in one line, a domain-randomisation trial started, paused, resumed and
+finished from the panel, and a transfer trial whose robot target rollouts are judged in the
+outcome dialog."""
 import sys
 from pathlib import Path
 
@@ -30,6 +31,13 @@ def test_a_trial_starts_pauses_resumes_and_finishes_from_the_trials_tab(robot, p
     try:
         take_control(page)
         open_tab(page, "Trials")
+        fill_number(page, "Range from (cm)", 50)      # a mistake: no grid point of ball-in-a-cup there
+        fill_number(page, "Range to (cm)", 60)
+        button(page, "Start trial").click()
+        page.get_by_text("fewer than two grid points").first.wait_for(timeout=30_000)
+        assert robot.trials.status().state == "idle"
+        fill_number(page, "Range from (cm)", 0)
+        fill_number(page, "Range to (cm)", 0)
         choose(page, "Task", "basketball")
         choose(page, "Method", "dr")
         fill_number(page, "Budget / search", 2)
