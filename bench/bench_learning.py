@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import numpy as np
 
-from appliance.learning import dmp as dmp_module
+from appliance.learning import forcing_term, transformation_system
 from appliance.learning import (LearningRateModel, active_incremental_learning, fit_dmp,
                                 fit_empirical_bayes, fit_quaternion_dmp, polynomial_features,
                                 run_via_point_study, structured_covariance, structured_prior_scale)
@@ -63,7 +63,7 @@ def eight_dim_demo(n_samples: int = 1000):
 def bench_dmp(reference) -> None:
     t, y = eight_dim_demo()
     dt = t[1] - t[0]
-    clear = lambda: (dmp_module._cached_basis.cache_clear(), dmp_module._cached_response.cache_clear())
+    clear = lambda: (forcing_term.basis_on_grid.cache_clear(), transformation_system.linear_response.cache_clear())
     for n_kernels in (14, 50):
         fit_dmp(t, y, n_kernels)
         ours = median_time(lambda: fit_dmp(t, y, n_kernels))

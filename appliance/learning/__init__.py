@@ -12,6 +12,9 @@ Imitation (LEARNING.md 1)
     fit_per_component_quaternion_dmp(...) -> PerComponentQuaternionDMP (thesis encoding)
     fit_skill_dmp(times_s, positions_m, quaternions_xyzw, forces_n, n_kernels) -> SkillDMP
         (x, y, z + forces in SkillDMP.dmp, orientation DMP, one canonical system)
+    The parts of a DMP: canonical_system (phase), forcing_term (kernel basis, weight
+    regression), transformation_system (the spring-damper; fast `integrate` and the
+    step-by-step `integrate_reference` it is tested against), derivatives (Savitzky-Golay).
 
 Exploration (LEARNING.md 2)
     Exploration.structured(n_dims, n_kernels, explored, gamma, schedule, seed)
@@ -51,7 +54,8 @@ from .active import (ActiveStep, LearningRateModel, RewardModel, active_incremen
                      fit_learning_rate_model)
 from .ask_tell import Rollout
 from .cma_baseline import CMABaseline
-from .dmp import DMP, Trajectory, canonical_alpha, fit_dmp
+from .canonical_system import canonical_alpha
+from .dmp import DMP, Trajectory, fit_dmp
 from .empirical_bayes import (EmpiricalBayesFit, fit_empirical_bayes, prior_variance_fraction,
                               structured_prior_scale, unstructured_covariance)
 from .errors import LearningError

@@ -23,7 +23,8 @@ from __future__ import annotations
 import numpy as np
 
 from .ask_tell import BatchAskTell, softmax_over_rollouts
-from .dmp import DMP, _cached_basis
+from .dmp import DMP
+from .forcing_term import basis_on_grid
 from .errors import LearningError
 from .exploration import Exploration
 
@@ -46,7 +47,7 @@ class PI2(BatchAskTell):
         self.dt_s = float(dt_s)
         self.duration_s = dmp.duration_s if duration_s is None else float(duration_s)
         steps = int(round(self.duration_s / self.dt_s)) + 1 if n_steps is None else int(n_steps)
-        basis, activations = _cached_basis(steps, self.dt_s, self.duration_s, dmp.n_kernels, dmp.alpha_z)
+        basis, activations = basis_on_grid(steps, self.dt_s, self.duration_s, dmp.n_kernels, dmp.alpha_z)
         super().__init__(dmp.weights, exploration, n_rollouts, steps, evaluate_noiseless)
         n = dmp.n_kernels
         precision = np.eye(n) if control_precision is None else np.asarray(control_precision, dtype=float)

@@ -22,9 +22,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._validate import as_finite_array
-from .dmp import (DEFAULT_ALPHA, DMP, _cached_basis, _savitzky_golay_first_second,
-                  canonical_alpha, fit_dmp)
+from .canonical_system import canonical_alpha
+from .derivatives import resolve_window, savgol_first
+from .dmp import DMP, fit_dmp
 from .errors import LearningError
+from .forcing_term import FitMethod, basis_on_grid, fit_forcing_weights
+from .transformation_system import DEFAULT_ALPHA
 
 
 def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -91,7 +94,7 @@ class QuaternionDMP:
         if w.shape != self.weights.shape:
             raise LearningError(f"weights must have shape {self.weights.shape}, got {w.shape}")
         steps = int(round(tau / dt_s)) + 1 if n_steps is None else int(n_steps)
-        basis = _cached_basis(steps, float(dt_s), tau, self.n_kernels, self.alpha_z)[0]
+        basis = basis_on_grid(steps, float(dt_s), tau, self.n_kernels, self.alpha_z)[0]
         forcing = (basis @ w.T).tolist()
         beta = self.alpha / 4.0
         gx, gy, gz, gw = (float(c) for c in g)
@@ -148,7 +151,7 @@ class QuaternionDMP:
 
 def fit_quaternion_dmp(times_s, quaternions, n_kernels: int, alpha: float = DEFAULT_ALPHA,
                        alpha_z: float | None = None, derivative_window: int | None = None,
-                       method: str = "lwr") -> QuaternionDMP:
+                       method: FitMethod = "lwr") -> QuaternionDMP:
     """Fit a QuaternionDMP to a demonstration of unit quaternions (T, 4), scalar-last.
 
     The demonstration is made sign-continuous first (q and -q are the same orientation).
@@ -171,14 +174,12 @@ def fit_quaternion_dmp(times_s, quaternions, n_kernels: int, alpha: float = DEFA
         raise LearningError("fit_quaternion_dmp needs uniformly spaced times_s")
     tau = dt * (n_samples - 1)
     alpha_z = canonical_alpha() if alpha_z is None else float(alpha_z)
-    window = max(5, int(round(0.01 * n_samples))) if derivative_window is None else derivative_window
-    window += 1 - window % 2
+    window = resolve_window(n_samples, derivative_window)
     # omega = 2 (dq/dt * conj(q)).xyz, world frame; derivatives by Savitzky-Golay
-    if window > 1:
-        window = min(window, n_samples if n_samples % 2 else n_samples - 1)
-        dquats = _savitzky_golay_first_second(quats, window, dt)[0]
+    if window:
+        dquats = savgol_first(quats, window, dt)
         omega = 2.0 * quaternion_multiply(dquats, quaternion_conjugate(quats))[:, :3]
-        domega = _savitzky_golay_first_second(omega, window, dt)[0]
+        domega = savgol_first(omega, window, dt)
     else:
         dquats = np.gradient(quats, dt, axis=0)
         omega = 2.0 * quaternion_multiply(dquats, quaternion_conjugate(quats))[:, :3]
@@ -188,14 +189,8 @@ def fit_quaternion_dmp(times_s, quaternions, n_kernels: int, alpha: float = DEFA
     error = 2.0 * quaternion_log(quaternion_multiply(quats[-1], quaternion_conjugate(quats)))
     beta = alpha / 4.0
     f_target = tau * deta - alpha * (beta * error - eta)
-    basis, psi = _cached_basis(n_samples, dt, tau, n_kernels, alpha_z)
-    if method == "lwr":
-        z = basis.sum(axis=1)
-        weights = ((psi.T @ (z[:, None] * f_target)) / (psi.T @ z ** 2)[:, None]).T
-    elif method == "least_squares":
-        weights = np.linalg.lstsq(basis, f_target, rcond=None)[0].T
-    else:
-        raise LearningError(f"method must be 'lwr' or 'least_squares', got {method!r}")
+    basis, psi = basis_on_grid(n_samples, dt, tau, n_kernels, alpha_z)
+    weights = fit_forcing_weights(basis, psi, f_target, method)
     return QuaternionDMP(weights=weights, start=quats[0].copy(), goal=quats[-1].copy(),
                          duration_s=tau, alpha=alpha, alpha_z=alpha_z)
 

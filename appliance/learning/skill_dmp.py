@@ -14,10 +14,13 @@ from typing import Literal
 import numpy as np
 
 from ._validate import as_finite_array
-from .dmp import DMP, DEFAULT_ALPHA, canonical_alpha, fit_dmp
+from .canonical_system import canonical_alpha
+from .dmp import DMP, fit_dmp
 from .errors import LearningError
+from .forcing_term import FitMethod
 from .quaternion_dmp import (PerComponentQuaternionDMP, QuaternionDMP,
                              fit_per_component_quaternion_dmp, fit_quaternion_dmp)
+from .transformation_system import DEFAULT_ALPHA
 
 
 @dataclass(frozen=True)
@@ -59,7 +62,7 @@ class SkillDMP:
 
 def fit_skill_dmp(times_s, positions_m, quaternions_xyzw, forces_n, n_kernels: int,
                   orientation: Literal["quaternion", "per_component"] = "quaternion",
-                  alpha: float = DEFAULT_ALPHA, method: Literal["lwr", "least_squares"] = "lwr",
+                  alpha: float = DEFAULT_ALPHA, method: FitMethod = "lwr",
                   derivative_window: int | None = None) -> SkillDMP:
     """Fit a skill to one demonstration: positions (T, 3), quaternions (T, 4), forces (T,) or
     (T, F). Position dimensions use "auto" scaling, forces "amplitude" (they start and end at

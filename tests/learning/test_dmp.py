@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
-import scipy.linalg
 
 from appliance.learning import LearningError
 from appliance.learning.dmp import DMP, fit_dmp
+from appliance.learning.transformation_system import integrate, integrate_reference
 
 from .demos import planing_stroke, reaching_with_force
 
@@ -65,36 +65,38 @@ def test_time_scaling_stretches_the_same_path():
     assert np.allclose(slow.velocities[::2], normal.velocities / 2, atol=0.02 * np.abs(normal.velocities).max())
 
 
-def reference_loop(dmp: DMP, dt, n_steps, integrator):
-    """Step-by-step integration of the transform system (reference for the lfilter path)."""
-    tau, alpha = dmp.duration_s, dmp.alpha
-    beta = alpha / 4
-    a = np.array([[0, 1], [-alpha * beta, -alpha]]) / tau
-    b = np.array([0, 1]) / tau
-    if integrator == "euler":
-        ad, bd = np.eye(2) + dt * a, dt * b
-    else:
-        m = np.zeros((3, 3)); m[:2, :2] = a; m[:2, 2] = b
-        e = scipy.linalg.expm(m * dt); ad, bd = e[:2, :2], e[:2, 2]
-    basis = dmp.basis(dt, n_steps=n_steps)
-    s = dmp.scale_factors(dmp.start, dmp.goal)
-    out = np.empty((n_steps, dmp.n_dims))
-    for d in range(dmp.n_dims):
-        state = np.array([dmp.start[d], 0.0])
-        for k in range(n_steps):
-            out[k, d] = state[0]
-            f = basis[k] @ dmp.weights[d] * s[d]
-            state = ad @ state + bd * (alpha * beta * dmp.goal[d] + f)
-    return out
-
-
 @pytest.mark.parametrize("integrator", ["euler", "exact"])
 def test_vectorised_rollout_equals_step_by_step_integration(integrator):
     t, y = reaching_with_force(n_samples=301)
     dmp = fit_dmp(t, y, 20, integrator=integrator)
     dt = t[1] - t[0]
-    expected = reference_loop(dmp, dt, len(t), integrator)
-    assert np.allclose(dmp.rollout(dt).positions, expected, rtol=0, atol=1e-9)
+    fast, reference = dmp.rollout(dt), dmp.rollout_reference(dt)
+    assert np.allclose(fast.positions, reference.positions, rtol=0, atol=1e-9)
+    for name in ("velocities", "accelerations"):
+        scale = np.abs(getattr(reference, name)).max()
+        assert np.allclose(getattr(fast, name), getattr(reference, name), rtol=0, atol=1e-9 * scale), name
+
+
+@pytest.mark.parametrize("integrator", ["euler", "exact"])
+def test_fast_integrator_equals_the_equations_for_a_batch_a_start_velocity_and_long_horizons(integrator):
+    rng = np.random.default_rng(7)
+    n_dims, n_steps, tau, dt, alpha = 3, 700, 0.5, 0.002, 25.0
+    forcing = 300.0 * rng.normal(size=(4, n_dims, n_steps)).cumsum(axis=-1) / np.sqrt(n_steps)
+    start, goal, v0 = rng.normal(size=n_dims), rng.normal(size=n_dims), rng.normal(size=n_dims)
+    x, v, a = integrate(forcing, start, v0, goal, alpha, tau, dt, integrator)
+    for k in range(4):
+        expected = integrate_reference(forcing[k], start, v0, goal, alpha, tau, dt, integrator)
+        for got, want in zip((x[k], v[k], a[k]), expected):
+            assert np.allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
+
+
+def test_euler_reference_is_the_thesis_forward_euler_step():
+    """One step by hand: v1 = v0 + dt/tau (alpha (beta (g - x0) - v0) + f0), x1 = x0 + dt/tau v0."""
+    alpha, tau, dt = 25.0, 2.0, 0.01
+    x, v, _ = integrate_reference(np.array([[3.0, 0.0]]), np.array([0.2]), np.array([0.5]), np.array([1.0]),
+                                  alpha, tau, dt, "euler")
+    assert x[1, 0] == pytest.approx(0.2 + dt / tau * 0.5)
+    assert v[1, 0] == pytest.approx(0.5 + dt / tau * (alpha * (alpha / 4 * (1.0 - 0.2) - 0.5) + 3.0))
 
 
 def test_batch_rollout_matches_single_rollouts_and_is_deterministic():
