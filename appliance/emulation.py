@@ -72,7 +72,7 @@ class Emulation:
 
     def wrist_frames(self):
         """The sensor's mounting in the reported (TCP) frame, from the model."""
-        from appliance.calibrate import emulator_wrist_frames
+        from appliance.calibration_procedure import emulator_wrist_frames
 
         return emulator_wrist_frames(self.config.emulator.scene)
 

@@ -33,6 +33,7 @@ from typing import Callable
 import numpy as np
 
 from appliance.errors import UserError
+from drivers.fri.codec import frame_to_matrix
 from drivers.fri.link import TrajectoryState
 from drivers.fri.motion import DEFAULT_DAMPING, DEFAULT_HOLD_STIFFNESS
 from drivers.fri.process import LinkCommandError
@@ -102,13 +103,6 @@ class Contact:
     pose: np.ndarray
     force_n: float
     travel_m: float
-
-
-def frame_matrix(frame12) -> np.ndarray:
-    """FRI 12-float [R|p] row-major as 4x4 (metres)."""
-    T = np.eye(4)
-    T[:3, :] = np.asarray(frame12, dtype=float).reshape(3, 4)
-    return T
 
 
 def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
@@ -253,7 +247,7 @@ class CheckedMotion:
         return self.app.client
 
     def measured_pose(self) -> np.ndarray:
-        return frame_matrix(self.client.status().msr_cart_pos)
+        return frame_to_matrix(self.client.status().msr_cart_pos)
 
     # --- moves ----------------------------------------------------------------------------
     def move_to(self, T_goal: np.ndarray, what: str) -> None:
@@ -340,7 +334,7 @@ class CheckedMotion:
             if past.size == 0:
                 return None
             i = int(past[0])
-            contact["pose"] = frame_matrix(samples["msr_cart_pos"][i])
+            contact["pose"] = frame_to_matrix(samples["msr_cart_pos"][i])
             contact["force"] = float(force[i])
             return "contact"
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from appliance import emulation, motion
 from appliance.api import EpisodeInfo, LinkStatus, LiveState, Progress
-from appliance.calibrate import robot_wrist_frames
+from appliance.calibration_procedure import robot_wrist_frames
 from appliance.config import Config
 from appliance.emulation import Emulation
 from appliance.errors import UserError
@@ -288,8 +288,8 @@ class Appliance:
         return self.ft_bias.copy()
 
     def calibrate(self, progress: Progress | None = None) -> dict:
-        """The guided tool-load calibration (appliance/calibrate.py) with default settings."""
-        from appliance.calibrate import run_calibration
+        """The guided tool-load calibration (appliance/calibration_procedure.py) with default settings."""
+        from appliance.calibration_procedure import run_calibration
 
         report = (lambda event: progress(event.fraction, event.message)) if progress else None
         return run_calibration(self, self._wrist, self.data_dir, progress=report).summary()

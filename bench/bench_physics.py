@@ -42,7 +42,7 @@ from drivers.fri.codec import (
     next_seq,
 )
 from sim.arm_physics import CART_IMP, ArmPhysics
-from sim.kinematics import frame12_from_pose
+from drivers.fri.codec import matrix_to_frame
 from sim.krc import Krc, KrcConfig
 
 PRESS_STIFFNESS = [4000.0, 4000.0, 0.0, 300.0, 300.0, 300.0]
@@ -61,7 +61,7 @@ def _bare_steps_per_s(arm: ArmPhysics, steps: int) -> float:
 
 def _press_command(arm: ArmPhysics) -> np.ndarray:
     cmd = np.zeros((), CMD_DTYPE)
-    cmd["cart_pos"] = frame12_from_pose(arm.tcp_pose())
+    cmd["cart_pos"] = matrix_to_frame(arm.tcp_pose())
     cmd["cart_stiffness"] = PRESS_STIFFNESS
     cmd["cart_damping"] = 0.7
     cmd["add_tcp_ft"] = PRESS_FORCE

@@ -15,11 +15,12 @@ import time
 from pathlib import Path
 
 from mcap_ros2.writer import Writer as Ros2Writer
+from scipy.spatial.transform import Rotation
 
+from drivers.fri.codec import frames_to_rotations_positions
 from drivers.ring import ShmRing
 from drivers.types import CYCLE_SAMPLE_DTYPE
 from recorder import channels as ch
-from recorder.conversion import fri_frames_to_rotation_translation, rotation_to_quaternion_xyzw
 from recorder.mcap_writer import EpisodeWriter
 from recorder.recorder import Recorder
 from recorder.synthetic import SyntheticLink, synthetic_cycles
@@ -44,8 +45,8 @@ def bench_writer(work_dir: Path, cycles: int) -> tuple[float, float]:
 def bench_mcap_ros2_baseline(work_dir: Path, cycles: int) -> float:
     """The same per-cycle messages through mcap_ros2's generic writer (dict messages)."""
     records = synthetic_cycles(0, cycles)
-    R, p = fri_frames_to_rotation_translation(records["msr_cart_pos"])
-    q = rotation_to_quaternion_xyzw(R)
+    R, p = frames_to_rotations_positions(records["msr_cart_pos"])
+    q = Rotation.from_matrix(R).as_quat(canonical=True)
     with open(work_dir / "baseline.mcap", "wb") as f:
         writer = Ros2Writer(f)
         schemas = {t: writer.register_msgdef(t.replace("/msg/", "/"), d) for t, d in ch.MSGDEFS.items()}

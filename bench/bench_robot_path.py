@@ -50,7 +50,7 @@ from drivers.types import LinkMode  # noqa: E402
 from sim.arm_physics import CART_IMP, ArmPhysics  # noqa: E402
 from sim.control import EmulatorControl  # noqa: E402
 from sim.emulator import EmulatorConfig, EmulatorProcess  # noqa: E402
-from sim.kinematics import frame12_from_pose  # noqa: E402
+from drivers.fri.codec import matrix_to_frame  # noqa: E402
 
 SETTLE_S = 1.0
 PRESS_STIFFNESS = (4000.0, 4000.0, 0.0, 300.0, 300.0, 300.0)
@@ -168,7 +168,7 @@ def physics_realtime_factor(seconds: float) -> float:
     arm = ArmPhysics("planing")
     cmd = np.zeros((), [("cart_pos", "<f4", (12,)), ("add_tcp_ft", "<f4", (6,)),
                         ("cart_stiffness", "<f4", (6,)), ("cart_damping", "<f4", (6,))])
-    cmd["cart_pos"] = frame12_from_pose(arm.tcp_pose())
+    cmd["cart_pos"] = matrix_to_frame(arm.tcp_pose())
     cmd["cart_stiffness"] = PRESS_STIFFNESS
     cmd["cart_damping"] = 0.7
     cmd["add_tcp_ft"] = PRESS_FT

@@ -16,8 +16,11 @@ Positions are in metres.
 
 A wrench is a 6-vector ``[fx, fy, fz, tx, ty, tz]`` (N, N*m): a force and
 the torque about the origin of the frame it is expressed in. Note the KRC's
-``estExtTcpFT`` / ``addTcpFT`` order ``[Fx, Fy, Fz, Tz, Ty, Tx]``:
-convert with :func:`wrench_from_fri_tcp_ft` / :func:`wrench_to_fri_tcp_ft`.
+``estExtTcpFT`` / ``addTcpFT`` order ``[Fx, Fy, Fz, Tz, Ty, Tx]`` and its
+12-float frames: the FRI conventions live in :mod:`drivers.fri.codec`
+(``wrench_from_tcp_ft``, ``frame_to_matrix``).
+
+Quaternions are scalar-last ``[x, y, z, w]`` (scipy's and ROS' order).
 """
 
 from __future__ import annotations
@@ -30,7 +33,6 @@ from numpy.typing import ArrayLike, NDArray
 from calibration.errors import FrameError
 
 _ROTATION_TOLERANCE = 1e-4  # FRI frames are float32: about 1e-7 off orthonormal
-_FRI_TCP_FT_ORDER = np.array([0, 1, 2, 5, 4, 3])  # self-inverse permutation
 
 
 def _as_rotation(rotation: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -87,21 +89,6 @@ def invert_transform(transform: ArrayLike) -> NDArray[np.float64]:
     return inverse
 
 
-def fri_frame_to_matrix(values: ArrayLike) -> NDArray[np.float64]:
-    """FRI 3x4 row-major frame (12 floats: r00 r01 r02 px r10 ... pz, metres) to 4x4."""
-    v = np.asarray(values, dtype=float)
-    if v.shape != (12,):
-        raise FrameError(f"an FRI frame has 12 values (3x4 row-major), got shape {v.shape}")
-    T = np.eye(4)
-    T[:3, :] = v.reshape(3, 4)
-    return as_transform(T, "FRI frame")
-
-
-def matrix_to_fri_frame(transform: ArrayLike) -> NDArray[np.float64]:
-    """4x4 transform to the FRI 3x4 row-major frame (12 floats)."""
-    return as_transform(transform)[:3, :].reshape(12).copy()
-
-
 def _as_wrench(wrench: ArrayLike) -> NDArray[np.float64]:
     w = np.asarray(wrench, dtype=float)
     if w.shape != (6,):
@@ -131,17 +118,14 @@ def transform_wrench(wrench_b: ArrayLike, T_a_b: ArrayLike) -> NDArray[np.float6
     return np.concatenate((force_a, R @ w[3:] + np.cross(p, force_a)))
 
 
-def wrench_from_fri_tcp_ft(values: ArrayLike) -> NDArray[np.float64]:
-    """KRC ``estExtTcpFT`` order ``[Fx Fy Fz Tz Ty Tx]`` to ``[fx fy fz tx ty tz]``."""
-    v = np.asarray(values, dtype=float)
-    if v.shape != (6,):
-        raise FrameError(f"estExtTcpFT has 6 elements, got shape {v.shape}")
-    return v[_FRI_TCP_FT_ORDER]
-
-
-def wrench_to_fri_tcp_ft(wrench: ArrayLike) -> NDArray[np.float64]:
-    """``[fx fy fz tx ty tz]`` to the KRC's ``addTcpFT`` order ``[Fx Fy Fz Tz Ty Tx]``."""
-    return _as_wrench(wrench)[_FRI_TCP_FT_ORDER]
+def sign_continuous(quaternions: ArrayLike) -> NDArray[np.float64]:
+    """Quaternions (N, 4) with each one flipped to the hemisphere of its predecessor
+    (q and -q are one rotation), so that a series can be interpolated or differentiated."""
+    aligned = np.array(quaternions, dtype=np.float64)
+    if len(aligned) > 1:
+        flips = np.cumsum(np.einsum("ij,ij->i", aligned[1:], aligned[:-1]) < 0) % 2
+        aligned[1:][flips == 1] *= -1.0
+    return aligned
 
 
 @dataclass(frozen=True)

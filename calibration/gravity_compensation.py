@@ -58,10 +58,8 @@ class GravityCompensator:
         self._p_flange_sensor = frames.T_flange_sensor[:3, 3].copy()
         self._R_sensor_tool = frames.T_sensor_tool[:3, :3].copy()
         self._p_sensor_tool = frames.T_sensor_tool[:3, 3].copy()
-        self._gravity = load.gravity_base_mps2.copy()
         self._bias = np.concatenate((load.force_bias_n, load.torque_bias_nm))
         # np.cross costs ~10 us a call; products with fixed vectors go through skew matrices.
-        self._com_cross = skew(load.com_sensor_m)
         self._p_sensor_tool_cross = skew(self._p_sensor_tool)
 
     @property
@@ -80,11 +78,7 @@ class GravityCompensator:
             raise CalibrationError(
                 f"need a 6-element wrench and a 3x3 rotation, got shapes {w.shape} and {R.shape}"
             )
-        weight = self._load.mass_kg * (R.T @ self._gravity)
-        contact = w - self._bias
-        contact[:3] -= weight
-        contact[3:] -= self._com_cross @ weight
-        return contact
+        return w - self._bias - self._load.weight_wrench(R)
 
     def contact_wrench_batch(
         self, wrench_sensor: ArrayLike, R_base_flange: ArrayLike
@@ -96,15 +90,13 @@ class GravityCompensator:
         if w.ndim != 2 or w.shape[1] != 6 or R_bf.shape != (len(w), 3, 3):
             raise CalibrationError(f"need (N, 6) wrenches and (N, 3, 3) rotations, got shapes {w.shape} and {R_bf.shape}")
         R_base_sensor = R_bf @ self._R_flange_sensor
-        weight = self._load.mass_kg * np.einsum("nji,j->ni", R_base_sensor, self._gravity)  # R^T g per sample
-        sensor = w - self._bias
-        sensor[:, :3] -= weight
-        sensor[:, 3:] -= weight @ self._com_cross.T
-        base = np.concatenate(
-            (np.einsum("nij,nj->ni", R_base_sensor, sensor[:, :3]), np.einsum("nij,nj->ni", R_base_sensor, sensor[:, 3:])),
-            axis=1,
-        )
-        return sensor, base
+        sensor = w - self._bias - self._load.weight_wrench(R_base_sensor)
+        return sensor, _rotated(sensor, R_base_sensor)
+
+    def base_axes(self, wrench_sensor: ArrayLike, R_base_flange: ArrayLike) -> NDArray[np.float64]:
+        """Sensor-frame wrenches (N, 6) re-expressed in base axes at flange orientations
+        (N, 3, 3); the torque stays about the sensor origin."""
+        return _rotated(np.asarray(wrench_sensor, dtype=float), np.asarray(R_base_flange, dtype=float) @ self._R_flange_sensor)
 
     def describe(self) -> dict:
         """The compensation's parameters as JSON values (for a recording's metadata)."""
@@ -115,7 +107,7 @@ class GravityCompensator:
             "com_sensor_m": load.com_sensor_m.tolist(),
             "bias": self._bias.tolist(),
             "R_flange_sensor": self._R_flange_sensor.tolist(),
-            "gravity_base_mps2": self._gravity.tolist(),
+            "gravity_base_mps2": load.gravity_base_mps2.tolist(),
         }
 
     def contact_wrenches(self, wrench_sensor: ArrayLike, T_base_flange: ArrayLike) -> ContactWrench:
@@ -134,3 +126,10 @@ class GravityCompensator:
         base = np.concatenate((f_b, R_base_sensor @ t_s + skew(p_base_sensor) @ f_b))
         base_at_tool = np.concatenate((f_b, R_base_sensor @ t_at_tool_s))
         return ContactWrench(sensor=sensor, tool=tool, base=base, base_at_tool=base_at_tool)
+
+
+def _rotated(wrenches: NDArray[np.float64], rotations: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Wrenches (N, 6) re-expressed by rotations (N, 3, 3), same reference point."""
+    return np.concatenate(
+        (np.einsum("nij,nj->ni", rotations, wrenches[:, :3]), np.einsum("nij,nj->ni", rotations, wrenches[:, 3:])), axis=1
+    )

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from calibration.errors import CalibrationError
-from calibration.tool_load import ToolLoad, gravity_in_sensor
+from calibration.tool_load import ToolLoad
 
 
 @dataclass(frozen=True)
@@ -53,9 +53,5 @@ def retare_tool_load(load: ToolLoad, window_mean: ArrayLike, R_base_sensor: Arra
     w = np.asarray(window_mean, dtype=float)
     if w.shape != (6,) or not np.all(np.isfinite(w)):
         raise CalibrationError(f"the window mean must be 6 finite values [fx .. tz], got shape {w.shape}")
-    weight = load.mass_kg * gravity_in_sensor(R_base_sensor, load.gravity_base_mps2)
-    return replace(
-        load,
-        force_bias_n=w[:3] - weight,
-        torque_bias_nm=w[3:] - np.cross(load.com_sensor_m, weight),
-    )
+    bias = w - load.weight_wrench(R_base_sensor)
+    return replace(load, force_bias_n=bias[:3], torque_bias_nm=bias[3:])

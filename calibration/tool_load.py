@@ -21,6 +21,7 @@ fits a negative mass; :func:`check_known_mass` catches that.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -70,13 +71,22 @@ class ToolLoad:
         """``m c`` in kg*m (sensor frame)."""
         return self.mass_kg * self.com_sensor_m
 
+    def weight_wrench(self, R_base_sensor: ArrayLike) -> NDArray[np.float64]:
+        """The tool's weight as the sensor reads it at this orientation, biases left out:
+        ``[m g_s, c x (m g_s)]`` (N, N*m); broadcasts over (..., 3, 3). The one place the
+        static model is evaluated: the tare (:mod:`calibration.tare`) and the run-time
+        compensation (:mod:`calibration.gravity_compensation`) subtract it."""
+        weight = self.mass_kg * gravity_in_sensor(R_base_sensor, self.gravity_base_mps2)
+        return np.concatenate((weight, weight @ self._com_cross_transposed), axis=-1)
+
     def static_wrench(self, R_base_sensor: ArrayLike) -> NDArray[np.float64]:
         """Wrench the sensor reads with no contact at this orientation (N, N*m)."""
-        g_s = gravity_in_sensor(R_base_sensor, self.gravity_base_mps2)
-        weight = self.mass_kg * g_s
-        return np.concatenate(
-            (self.force_bias_n + weight, self.torque_bias_nm + np.cross(self.com_sensor_m, weight))
-        )
+        return np.concatenate((self.force_bias_n, self.torque_bias_nm)) + self.weight_wrench(R_base_sensor)
+
+    @cached_property
+    def _com_cross_transposed(self) -> NDArray[np.float64]:
+        # c x w = [c]x w, as rows: w @ [c]x^T (np.cross costs ~10 us a call on 3-vectors)
+        return skew(self.com_sensor_m).T
 
 
 def bias_only_load(bias: ArrayLike, gravity_base_mps2: ArrayLike = GRAVITY_BASE_MPS2) -> ToolLoad:
@@ -89,11 +99,11 @@ def bias_only_load(bias: ArrayLike, gravity_base_mps2: ArrayLike = GRAVITY_BASE_
     return ToolLoad(
         mass_kg=0.0, com_sensor_m=np.zeros(3), force_bias_n=b[:3].copy(), torque_bias_nm=b[3:].copy(),
         force_residual_rms_n=0.0, torque_residual_rms_nm=0.0, condition_number=float("nan"),
-        pose_residuals=np.zeros((0, 6)), gravity_base_mps2=_as_gravity(gravity_base_mps2),
+        pose_residuals=np.zeros((0, 6)), gravity_base_mps2=as_gravity(gravity_base_mps2),
     )
 
 
-def _as_rotations(rotations: ArrayLike) -> NDArray[np.float64]:
+def as_rotations(rotations: ArrayLike) -> NDArray[np.float64]:
     R = np.asarray(rotations, dtype=float)
     if R.ndim == 2:
         R = R[None]
@@ -108,7 +118,7 @@ def _as_rotations(rotations: ArrayLike) -> NDArray[np.float64]:
     return R
 
 
-def _as_gravity(gravity_base_mps2: ArrayLike) -> NDArray[np.float64]:
+def as_gravity(gravity_base_mps2: ArrayLike) -> NDArray[np.float64]:
     g = np.asarray(gravity_base_mps2, dtype=float)
     if g.shape != (3,) or not np.all(np.isfinite(g)) or np.linalg.norm(g) < 1.0:
         raise CalibrationError(f"gravity must be a finite 3-vector in m/s^2 (|g| about 9.81), got {g.tolist()}")
@@ -159,13 +169,13 @@ def fit_tool_load(
     3 orientations, gravity directions that are nearly parallel, poor
     conditioning).
     """
-    R = _as_rotations(rotations_base_sensor)
+    R = as_rotations(rotations_base_sensor)
     w = np.asarray(wrenches_sensor, dtype=float)
     if w.shape != (R.shape[0], 6):
         raise CalibrationError(f"need one wrench (6 values) per rotation: {R.shape[0]} rotations, wrenches shape {w.shape}")
     if not np.all(np.isfinite(w)):
         raise CalibrationError("wrenches contain NaN or infinite values")
-    g = _as_gravity(gravity_base_mps2)
+    g = as_gravity(gravity_base_mps2)
     if R.shape[0] < 3:
         raise CalibrationError(
             f"tool-load identification needs at least 3 static orientations with non-parallel gravity, got {R.shape[0]}"
@@ -275,106 +285,3 @@ def check_known_mass(load: ToolLoad, known_mass_kg: float, relative_tolerance: f
             f"fitted mass {load.mass_kg:.4f} kg differs from the known {known_mass_kg:g} kg by {100 * error:+.1f} % "
             f"(tolerance {100 * relative_tolerance:g} %): check the counts-per-unit, the frames, or the poses"
         )
-
-
-@dataclass(frozen=True)
-class CalibrationOrientation:
-    """One suggested static pose of the guided procedure.
-
-    ``rotation_relative``: rotation to apply in the start sensor frame, so the
-    target is ``R_base_sensor = R_start @ rotation_relative``;
-    ``gravity_direction_sensor``: the unit gravity direction the sensor then
-    sees; ``tilt_deg``: how far the sensor turns from the start.
-    """
-
-    label: str
-    rotation_relative: NDArray[np.float64]
-    rotation_base_sensor: NDArray[np.float64]
-    gravity_direction_sensor: NDArray[np.float64]
-    tilt_deg: float
-
-
-def _rotation_taking(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Smallest rotation R with R a = b, for unit vectors a and b."""
-    axis = np.cross(a, b)
-    s, c = np.linalg.norm(axis), float(a @ b)
-    if s < 1e-12:
-        if c > 0.0:
-            return np.eye(3)
-        # Opposite vectors: half turn about any axis perpendicular to a.
-        helper = np.eye(3)[int(np.argmin(np.abs(a)))]
-        k = np.cross(a, helper)
-        k /= np.linalg.norm(k)
-        return 2.0 * np.outer(k, k) - np.eye(3)
-    K = skew(axis / s)
-    angle = np.arctan2(s, c)
-    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
-
-
-def suggested_orientations(
-    R_base_sensor_start: ArrayLike, gravity_base_mps2: ArrayLike = GRAVITY_BASE_MPS2
-) -> list[CalibrationOrientation]:
-    """Six sensor orientations putting gravity along +x, -x, +y, -y, +z, -z of the sensor.
-
-    Each is the smallest rotation from the start orientation that does so;
-    turning them into reachable arm poses (and checking them) is the guided
-    procedure's job (see :meth:`WristFrames.base_flange_for_sensor_rotation`).
-    """
-    R0 = _as_rotations(R_base_sensor_start)[0]
-    g = _as_gravity(gravity_base_mps2)
-    u0 = R0.T @ (g / np.linalg.norm(g))
-    orientations = []
-    axes = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
-    for label, axis in axes.items():
-        target = np.array(axis, dtype=float)
-        R_rel = _rotation_taking(target, u0)
-        tilt = float(np.degrees(np.arccos(np.clip((np.trace(R_rel) - 1.0) / 2.0, -1.0, 1.0))))
-        orientations.append(
-            CalibrationOrientation(
-                label=label,
-                rotation_relative=R_rel,
-                rotation_base_sensor=R0 @ R_rel,
-                gravity_direction_sensor=target.copy(),
-                tilt_deg=tilt,
-            )
-        )
-    return orientations
-
-
-def cone_orientations(
-    R_base_sensor_start: ArrayLike,
-    tilt_deg: float = 45.0,
-    count: int = 6,
-    gravity_base_mps2: ArrayLike = GRAVITY_BASE_MPS2,
-) -> list[CalibrationOrientation]:
-    """``count`` orientations tilting the sensor by ``tilt_deg`` from the start, evenly around.
-
-    For tools that cannot be turned upside down: the gravity directions lie
-    on a cone around the start direction. Six at 30 deg give a regressor
-    condition number of about 5, at 45 deg about 3 (the +-axis set: 1).
-    """
-    if not 0.0 < tilt_deg <= 90.0 or count < 3:
-        raise CalibrationError(f"need 0 < tilt_deg <= 90 and count >= 3, got {tilt_deg} deg and {count}")
-    R0 = _as_rotations(R_base_sensor_start)[0]
-    g = _as_gravity(gravity_base_mps2)
-    u0 = R0.T @ (g / np.linalg.norm(g))
-    helper = np.eye(3)[int(np.argmin(np.abs(u0)))]
-    e1 = np.cross(u0, helper)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(u0, e1)
-    angle = np.radians(tilt_deg)
-    orientations = []
-    for i, azimuth in enumerate(np.linspace(0.0, 2.0 * np.pi, count, endpoint=False)):
-        axis = np.cos(azimuth) * e1 + np.sin(azimuth) * e2
-        K = skew(axis)
-        R_rel = np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
-        orientations.append(
-            CalibrationOrientation(
-                label=f"cone{i}",
-                rotation_relative=R_rel,
-                rotation_base_sensor=R0 @ R_rel,
-                gravity_direction_sensor=R_rel.T @ u0,
-                tilt_deg=float(tilt_deg),
-            )
-        )
-    return orientations

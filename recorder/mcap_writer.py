@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
+from scipy.spatial.transform import Rotation
 
 from calibration.clock_alignment import estimate_clock_offset
 from calibration.errors import ClockAlignmentError
@@ -27,9 +28,9 @@ from calibration.filters import SteadyStateWrenchKalman
 from calibration.frames import WristFrames
 from calibration.gravity_compensation import GravityCompensator
 from calibration.tool_load import bias_only_load
+from drivers.fri.codec import frames_to_rotations_positions, wrench_from_tcp_ft
 from drivers.types import CYCLE_SAMPLE_DTYPE, LinkMode, SafetyFlag
 from recorder import channels as ch
-from recorder.conversion import fri_frames_to_rotation_translation, rotation_to_quaternion_xyzw, wrench_from_fri_order
 from recorder.mcap_file import BlockMcapWriter
 from recorder.ros2_types import CdrWriter, split_stamp
 
@@ -241,8 +242,8 @@ class EpisodeWriter:
             (ch.TCP_POSE_SETPOINT, "setpoint_cart_pos"),
         )
         n = len(r)
-        R, p = fri_frames_to_rotation_translation(np.concatenate([r[column] for _, column in poses]))
-        q = rotation_to_quaternion_xyzw(R)
+        R, p = frames_to_rotations_positions(np.concatenate([r[column] for _, column in poses]))
+        q = Rotation.from_matrix(R).as_quat(canonical=True)  # x y z w, w >= 0; float32 frames orthonormalised
         for k, (channel, _) in enumerate(poses):
             raw, f = self._batch(channel, log_ns)
             f["position"] = p[k * n : (k + 1) * n]
@@ -251,7 +252,7 @@ class EpisodeWriter:
 
     def _write_robot_wrenches(self, r: np.ndarray, log_ns: np.ndarray, seq: np.ndarray) -> None:
         for channel, column in ((ch.WRENCH_KRC_ESTIMATE, "est_ext_tcp_ft"), (ch.WRENCH_SETPOINT, "setpoint_tcp_ft")):
-            w = wrench_from_fri_order(r[column])
+            w = wrench_from_tcp_ft(r[column])
             raw, f = self._batch(channel, log_ns)
             f["force"] = w[:, :3]
             f["torque"] = w[:, 3:]
@@ -263,15 +264,11 @@ class EpisodeWriter:
             # The filter still predicts through cycles without a sample.
             self.ft_filter.filter_cycles(np.zeros((len(r), 6)), valid, steps)
             return
-        R_base_flange, _ = fri_frames_to_rotation_translation(r["msr_cart_pos"])
+        R_base_flange, _ = frames_to_rotations_positions(r["msr_cart_pos"])
         comp_sensor = np.zeros((len(r), 6))
         comp_sensor[valid], comp_base = self.compensator.contact_wrench_batch(r["ft_wrench"][valid], R_base_flange[valid])
         filtered = self.ft_filter.filter_cycles(comp_sensor, valid, steps)[valid]
-        R_base_sensor = R_base_flange[valid] @ self.compensator.frames.T_flange_sensor[:3, :3]
-        filtered_base = np.concatenate(
-            (np.einsum("nij,nj->ni", R_base_sensor, filtered[:, :3]), np.einsum("nij,nj->ni", R_base_sensor, filtered[:, 3:])),
-            axis=1,
-        )
+        filtered_base = self.compensator.base_axes(filtered, R_base_flange[valid])
         log_v, seq_v = log_ns[valid], seq[valid]
         stamp = self.log_time_ns(r["ft_t_host_s"][valid])
         for channel, wrench in (

@@ -36,6 +36,7 @@ from mcap.reader import make_reader
 from mcap.well_known import MessageEncoding
 
 from calibration.clock_alignment import align_to_cycles
+from calibration.frames import sign_continuous
 from calibration.filters import SteadyStateWrenchKalman
 from recorder import channels as ch
 from recorder.ros2_types import CdrReader
@@ -152,15 +153,6 @@ def _interp_columns(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.
     for j in range(flat.shape[1]):
         result[:, j] = np.interp(t, t_src, flat[:, j])
     return result.reshape((len(t),) + values.shape[1:])
-
-
-def sign_continuous(q: np.ndarray) -> np.ndarray:
-    """Quaternions with each one flipped to the hemisphere of its predecessor (q and -q are one rotation)."""
-    aligned = np.array(q, dtype=np.float64)
-    if len(aligned) > 1:
-        flips = np.cumsum(np.einsum("ij,ij->i", aligned[1:], aligned[:-1]) < 0) % 2
-        aligned[1:][flips == 1] *= -1.0
-    return aligned
 
 
 def _interp_quaternions(t_src: np.ndarray, q: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -59,6 +59,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from drivers.fri.codec import FRI_TO_XYZ  # [x y z A B C] / [Fx Fy Fz Tz Ty Tx] <-> [x y z rx ry rz]
 from sim.kinematics import JOINT_COUNT, JOINT_MAX_TORQUE_NM
 
 POSITION = 1  # FRI robot.control values
@@ -68,9 +69,6 @@ CONTROL_MODES = {POSITION: "POSITION", CART_IMP: "CART_IMP", JNT_IMP: "JNT_IMP"}
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 SCENES = {"planing": "scene_planing.xml", "bare": "scene_bare.xml"}
-
-#: FRI [x, y, z, A(Rz), B(Ry), C(Rx)] / [Fx, Fy, Fz, Tz, Ty, Tx] <-> [x, y, z, rx, ry, rz].
-FRI_TO_XYZ = np.array([0, 1, 2, 5, 4, 3])
 
 #: FRI [R|p] 12-vector -> [p; R row-major].
 _TARGET_FROM_FRAME12 = np.array([3, 7, 11, 0, 1, 2, 4, 5, 6, 8, 9, 10])

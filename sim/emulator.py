@@ -32,7 +32,6 @@ import json
 import multiprocessing
 import select
 import socket
-import struct
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -42,6 +41,7 @@ from typing import Any, Callable
 import numpy as np
 
 from drivers.fri.codec import FriState
+from drivers.fri.udp import STAMP_ANCILLARY_BYTES, enable_kernel_timestamps, kernel_stamp_s, parse_host_port
 from drivers.lifecycle import end_with_parent, single_threaded_children
 from sim.demonstrator import EmulatedHand
 from sim.control import DEFAULT_CONTROL_PORT, LOOPBACK, ControlRequestError, ControlServer, EmulatorControlError
@@ -55,11 +55,6 @@ SCENES = ("planing", "bare")
 _TIMING_SAMPLES = 1 << 16
 _STOP_CHECK_EVERY = 64
 _FT_SWITCH_INTERVAL_S = 0.0001
-#: Linux SO_TIMESTAMPNS (= SCM_TIMESTAMPNS): the kernel stamps each datagram's
-#: arrival, so the grading sees when an answer arrived, not when this
-#: process got round to reading it. Python's socket module does not name it.
-_SO_TIMESTAMPNS = 35
-_TIMESPEC = struct.Struct("qq")
 
 
 class EmulatorError(RuntimeError):
@@ -127,14 +122,6 @@ class EmulatorConfig:
             return KrcConfig(cycle_s=cycle_s)
         except KrcConfigError as exc:
             raise EmulatorError(str(exc)) from None
-
-
-def _enable_kernel_timestamps(sock: socket.socket) -> bool:
-    try:
-        sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
-    except OSError:
-        return False
-    return sys.platform.startswith("linux")
 
 
 def _tighten_timer_slack() -> bool:
@@ -218,8 +205,9 @@ class Emulator:
             self.fri_sock.close()
             raise EmulatorError(f"cannot bind the KRC socket to {LOOPBACK}:{config.local_port}: {exc}") from None
         self.fri_sock.setblocking(False)
-        self.kernel_timestamps = _enable_kernel_timestamps(self.fri_sock)
-        self._ancbufsize = socket.CMSG_SPACE(_TIMESPEC.size)
+        # kernel arrival stamps: the grading sees when an answer arrived, not when this process read it
+        self.kernel_timestamps = enable_kernel_timestamps(self.fri_sock)
+        self._ancbufsize = STAMP_ANCILLARY_BYTES
         self._wall_minus_perf_s = time.time() - perf_counter()
         self.control = None
         if config.control_port is not None:
@@ -314,11 +302,8 @@ class Emulator:
 
     def _arrival_s(self, ancdata) -> float:
         """A datagram's arrival on the perf_counter clock (kernel stamp if any)."""
-        for level, kind, data in ancdata:
-            if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
-                sec, nsec = _TIMESPEC.unpack_from(data)
-                return sec + nsec * 1e-9 - self._wall_minus_perf_s
-        return perf_counter()
+        stamp_s = kernel_stamp_s(ancdata)
+        return perf_counter() if stamp_s is None else stamp_s - self._wall_minus_perf_s
 
     def _drain_fri(self) -> None:
         krc, cmd_path, view = self.krc, self.cmd_path, self._rxview
@@ -695,20 +680,6 @@ class EmulatorProcess:
 
 
 # ----- command line ----------------------------------------------------------
-
-
-def parse_host_port(text: str) -> tuple[str, int]:
-    """'HOST:PORT' -> (host, port); argparse-friendly errors."""
-    host, sep, port = text.rpartition(":")
-    if not sep or not host:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    try:
-        value = int(port)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"port in {text!r} is not a number") from None
-    if not 0 < value < 65536:
-        raise argparse.ArgumentTypeError(f"port in {text!r} must be 1..65535")
-    return host, value
 
 
 def add_emulator_arguments(parser: argparse.ArgumentParser) -> None:

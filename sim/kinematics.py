@@ -1,13 +1,13 @@
-"""Closed-form kinematics of the KUKA LWR 4+ and FRI frame/ordering helpers.
+"""Closed-form kinematics of the KUKA LWR 4+.
 
 Standard Denavit-Hartenberg parameters (HARDWARE.md section 3): every a = 0,
 T_i = Rz(q_i) Tz(d_i) Rx(alpha_i). Lengths in metres, angles in radians.
 The MJCF model sim/models/lwr4plus.xml is built from the same table; the
 tests check that both agree.
 
-FRI orderings: Cartesian frames are 3x4 [R|p] row-major (12 values); task
-wrenches are [Fx, Fy, Fz, Tz, Ty, Tx]; Cartesian stiffness is
-[x, y, z, A(Rz), B(Ry), C(Rx)]; Jacobian rows are [X, Y, Z, RZ, RY, RX].
+FRI orderings (converted by drivers.fri.codec: frame_to_matrix, FRI_TO_XYZ): Cartesian
+frames are 3x4 [R|p] row-major (12 values); task wrenches are [Fx, Fy, Fz, Tz, Ty, Tx];
+Cartesian stiffness is [x, y, z, A(Rz), B(Ry), C(Rx)]; Jacobian rows are [X, Y, Z, RZ, RY, RX].
 """
 from __future__ import annotations
 
@@ -49,22 +49,4 @@ def dh_flange_pose(q_rad) -> np.ndarray:
     pose = np.eye(4)
     for qi, di, ai in zip(q, DH_D_M, DH_ALPHA_RAD):
         pose = pose @ dh_transform(qi, di, ai)
-    return pose
-
-
-def frame12_from_pose(pose: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """FRI 3x4 [R|p] row-major 12-vector from a 4x4 (or 3x4) pose."""
-    if out is None:
-        out = np.empty(12)
-    out[:] = np.asarray(pose)[:3, :4].reshape(12)
-    return out
-
-
-def pose_from_frame12(frame12) -> np.ndarray:
-    """4x4 pose from an FRI 3x4 [R|p] row-major 12-vector."""
-    flat = np.asarray(frame12, dtype=float)
-    if flat.shape != (12,):
-        raise KinematicsError(f"an FRI frame has 12 values, got shape {flat.shape}")
-    pose = np.eye(4)
-    pose[:3, :4] = flat.reshape(3, 4)
     return pose

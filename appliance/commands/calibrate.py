@@ -5,7 +5,7 @@
 
 Starts the appliance (the emulator in lockstep unless a robot is
 configured), holds the pose, moves through the calibration orientations
-(appliance/calibrate.py), prints the per-pose residuals and saves a dated
+(appliance/calibration_procedure.py), prints the per-pose residuals and saves a dated
 calibration file under DIR/calibration/. A fit that fails the quality
 limits is not saved: exit 2 with a one-line reason.
 
@@ -20,7 +20,7 @@ import sys
 
 import numpy as np
 
-from appliance.calibrate import (
+from appliance.calibration_procedure import (
     PATTERNS,
     CalibrationRefused,
     CalibrationSettings,

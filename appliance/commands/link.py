@@ -17,24 +17,12 @@ from appliance.errors import UserError
 from drivers.fri.link import LinkConfig, LinkError
 from drivers.fri.process import LinkCommandError, LinkProcess
 from drivers.fri.safety import SafetyLimits
+from drivers.fri.udp import parse_bind_address
 from drivers.types import LinkMode
 
 _MODES = {"monitor": LinkMode.MONITOR, "hold": LinkMode.HOLD}
 _STATE_NAMES = {0: "OFF", 1: "MON", 2: "CMD"}
 _QUALITY_NAMES = {0: "UNACCEPTABLE", 1: "BAD", 2: "OK", 3: "PERFECT"}
-
-
-def _host_port(text: str) -> tuple[str, int]:
-    host, sep, port = text.rpartition(":")
-    if not sep or not host:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    try:
-        value = int(port)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"port must be a number, got {port!r}") from None
-    if not 0 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"port must be 0..65535, got {value}")
-    return host, value
 
 
 def _cpus(text: str) -> set[int]:
@@ -50,7 +38,7 @@ def add_parser(subparsers) -> None:
         help="run the FRI remote side on its own and print link statistics",
         description="Bind the FRI port, answer the KRC every cycle and print link statistics.",
     )
-    p.add_argument("--listen", type=_host_port, default=None, metavar="HOST:PORT",
+    p.add_argument("--listen", type=parse_bind_address, default=None, metavar="HOST:PORT",
                    help="where to bind (default: robot.listen_host:listen_port from the config, 127.0.0.1:49938)")
     p.add_argument("--mode", choices=sorted(_MODES), default="monitor",
                    help="monitor: answer and mirror; hold: enter CMD and hold the pose (default monitor)")

@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from calibration.frames import sign_continuous
+
 from ._validate import as_finite_array
 from .canonical_system import canonical_alpha
 from .derivatives import resolve_window, savgol_first
@@ -165,9 +167,7 @@ def fit_quaternion_dmp(times_s, quaternions, n_kernels: int, alpha: float = DEFA
     norms = np.linalg.norm(quats, axis=1)
     if np.any(np.abs(norms - 1.0) > 1e-3):
         raise LearningError("quaternions must have unit norm (|q| - 1 > 1e-3 found)")
-    quats = quats / norms[:, None]
-    signs = np.sign(np.sum(quats[1:] * quats[:-1], axis=1))
-    quats[1:] *= np.cumprod(np.where(signs == 0, 1.0, signs))[:, None]
+    quats = sign_continuous(quats / norms[:, None])
     n_samples = times.shape[0]
     dt = float((times[-1] - times[0]) / (n_samples - 1))
     if np.ptp(np.diff(times)) > 1e-3 * dt:

@@ -48,8 +48,11 @@ from appliance.errors import UserError
 from appliance.motion import CheckedMotion, MotionError
 from appliance.trials.stroke_runner import (MAX_COMMANDED_FORCE_N, StrokeOutcome, StrokeRunner, StrokeRunnerError,
                                             validated_rollout)
+from calibration.frames import sign_continuous
+from drivers.fri.codec import frame_to_matrix
 from drivers.fri.link import TrajectoryState
-from drivers.fri.trajectory import DEFAULT_DAMPING, DEFAULT_STIFFNESS, from_samples
+from drivers.fri.motion import DEFAULT_DAMPING, DEFAULT_HOLD_STIFFNESS
+from drivers.fri.trajectory import from_samples
 from drivers.types import LinkMode
 from sim.control import EmulatorControlError
 from sim.planing import preset
@@ -74,11 +77,7 @@ def rotation_from_wxyz(quaternion_wxyz: np.ndarray) -> np.ndarray:
 def wxyz_from_frames(frames12: np.ndarray) -> np.ndarray:
     """(n, 12) FRI [R|p] rows -> (n, 4) scalar-first quaternions, sign-continuous."""
     rot = np.asarray(frames12, dtype=float).reshape(-1, 3, 4)[:, :, :3]
-    xyzw = Rotation.from_matrix(rot).as_quat()
-    q = xyzw[:, [3, 0, 1, 2]]
-    flips = np.concatenate([[False], np.einsum("ij,ij->i", q[1:], q[:-1]) < 0])
-    sign = np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)
-    return q * sign[:, None]
+    return sign_continuous(Rotation.from_matrix(rot).as_quat())[:, [3, 0, 1, 2]]
 
 
 def rollout_from_samples(samples: np.ndarray) -> dict[str, np.ndarray]:
@@ -152,7 +151,7 @@ class EmulatorStrokeRunner(StrokeRunner):
         self.stroke_timeout_s = float(stroke_timeout_s)
         self.task = task
         self.planing = PlaningControl(app.emulator_control())
-        self.motion = CheckedMotion(app, stiffness=DEFAULT_STIFFNESS, speed_m_s=APPROACH_SPEED_M_S,
+        self.motion = CheckedMotion(app, stiffness=DEFAULT_HOLD_STIFFNESS, speed_m_s=APPROACH_SPEED_M_S,
                                     min_move_s=MIN_MOVE_S)
         self.strokes_done = 0
         self._board_after: int | None = None  # the emulator's board is snapshot n (None: not known)
@@ -256,7 +255,7 @@ class EmulatorStrokeRunner(StrokeRunner):
             raise EmulatorRunnerError(str(exc)) from None
 
     def _approach(self, first_point, board_state: dict) -> None:
-        target = motion.frame_matrix(first_point["cart_pos"])
+        target = frame_to_matrix(first_point["cart_pos"])
         up = target[:3, 2]  # the task frame's z: from the board into the plane
         above = target.copy()
         above[:3, 3] += self.approach_height_m * up

@@ -44,6 +44,7 @@ from appliance.trials.emulator_runner import (STROKE_STIFFNESS, rollout_from_sam
 from appliance.trials.stroke_runner import (MAX_COMMANDED_FORCE_N, StrokeOutcome, StrokeRunner, StrokeRunnerError,
                                             validated_rollout)
 from appliance.trials.weighing import ChipWeighingError
+from drivers.fri.codec import frame_to_matrix
 from drivers.fri.link import TrajectoryState
 from drivers.types import LinkMode
 
@@ -120,7 +121,7 @@ class LabStrokeRunner(StrokeRunner):
         started = time.monotonic()
         self._ensure_holding()
         up = self.board.up_axis
-        first = motion.frame_matrix(points["cart_pos"][0])
+        first = frame_to_matrix(points["cart_pos"][0])
         height = self.board_coordinates(first[:3, 3])[0, 2]
         above = first.copy()
         above[:3, 3] += (self.approach_height_m - height) * up

@@ -211,16 +211,49 @@ def encode(rec: np.ndarray) -> bytes:
     return rec.tobytes()
 
 
-def frame_to_matrix(frame12) -> np.ndarray:
-    """FRI 3x4 row-major [R|p] (12 floats) -> 4x4 homogeneous matrix."""
-    m = np.eye(4)
-    m[:3, :] = np.asarray(frame12, dtype=float).reshape(3, 4)
-    return m
+# -- conventions of the fields: the one home of each (callers import these) ----------
+
+#: FRI six-vectors [x, y, z, A(Rz), B(Ry), C(Rx)] and task-frame wrenches
+#: [Fx, Fy, Fz, Tz, Ty, Tx] <-> [x, y, z, rx, ry, rz] and [fx, fy, fz, tx, ty, tz]:
+#: index with it along the last axis, either way (the permutation is its own inverse).
+FRI_TO_XYZ = np.array([0, 1, 2, 5, 4, 3])
+FRI_TO_XYZ.setflags(write=False)
+
+
+def wrench_from_tcp_ft(tcp_ft) -> np.ndarray:
+    """KRC task-frame wrenches (..., 6) [Fx Fy Fz Tz Ty Tx] to [fx fy fz tx ty tz] (float64)."""
+    return np.asarray(tcp_ft, dtype=np.float64)[..., FRI_TO_XYZ]
+
+
+def wrench_to_tcp_ft(wrench) -> np.ndarray:
+    """Wrenches (..., 6) [fx fy fz tx ty tz] to the KRC's addTcpFT order [Fx Fy Fz Tz Ty Tx]."""
+    return np.asarray(wrench, dtype=np.float64)[..., FRI_TO_XYZ]
+
+
+def frame_to_matrix(frame) -> np.ndarray:
+    """An FRI frame, 12 floats 3x4 [R|p] row-major (metres), to its 4x4 homogeneous matrix.
+    A 3x4 or 4x4 matrix is accepted too (its first three rows are taken)."""
+    values = np.asarray(frame, dtype=float)
+    if values.shape == (12,):
+        values = values.reshape(3, 4)
+    elif values.shape not in ((3, 4), (4, 4)):
+        raise ValueError(f"an FRI frame has 12 values (3x4 [R|p] row-major) or is a 4x4 matrix, "
+                         f"got shape {values.shape}")
+    matrix = np.eye(4)
+    matrix[:3, :] = values[:3, :]
+    return matrix
 
 
 def matrix_to_frame(matrix) -> np.ndarray:
     """4x4 (or 3x4) homogeneous matrix -> FRI 12-float row-major frame."""
     return np.asarray(matrix, dtype=float)[:3, :4].reshape(12)
+
+
+def frames_to_rotations_positions(frames) -> tuple[np.ndarray, np.ndarray]:
+    """FRI frames (N, 12) to rotations (N, 3, 3) and positions (N, 3) in metres (views when
+    the input is float64)."""
+    m = np.asarray(frames, dtype=np.float64).reshape(-1, 3, 4)
+    return m[:, :, :3], m[:, :, 3]
 
 
 def mirror_current_command(msr, cmd: np.ndarray) -> None:

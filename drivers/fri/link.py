@@ -33,7 +33,6 @@ from __future__ import annotations
 import enum
 import socket
 import struct
-import sys
 import time
 from dataclasses import dataclass, field
 
@@ -64,6 +63,7 @@ from drivers.fri.safety import (
 )
 from drivers.fri.setpoint import ContinuousSetpoint
 from drivers.fri.stats import Counter, LinkStats
+from drivers.fri.udp import STAMP_ANCILLARY_BYTES, enable_kernel_timestamps, kernel_stamp_s
 from drivers.ring import ShmRing
 from drivers.types import CYCLE_SAMPLE_DTYPE, LinkMode, SafetyFlag
 
@@ -73,11 +73,6 @@ _STATE_QUALITY = struct.Struct("<HH")  # @144
 _POWER_CONTROL = struct.Struct("<HH")  # @180
 _KRC_TIME = struct.Struct("<f")  # @140
 _SAMPLE_TIME = struct.Struct("<f")  # desiredMsrSampleTime @148
-_TIMESPEC = struct.Struct("@qq")
-#: SO_TIMESTAMPNS (Linux 35): the kernel stamps each datagram's arrival, so the
-#: latency counts the time a measurement waited for this process to wake up.
-#: Python's socket module does not always name it.
-_SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35 if sys.platform.startswith("linux") else None)
 _RX_BYTES = 4096  # larger datagrams arrive truncated and are dropped as wrong-size
 _CART_IMP_FLAGS = int(FLAGS_FOR_CONTROL[ControlMode.CART_IMP])
 _FLAGS_BY_CONTROL = [int(FLAGS_FOR_CONTROL.get(c, 0)) for c in ControlMode]
@@ -191,7 +186,7 @@ class FriLink:
         self._tx = bytearray(codec.CMD_SIZE)
         self._cmd = np.ndarray((), CMD_DTYPE, buffer=self._tx)
         self._cmd[...] = codec.new_command()
-        self._anc_size = socket.CMSG_SPACE(_TIMESPEC.size) if self._kernel_stamps else 0
+        self._anc_size = STAMP_ANCILLARY_BYTES if self._kernel_stamps else 0
         self._check = MeasurementCheck(
             self._rx, max_gap_cycles=max(1, round(self.limits.link_loss_timeout_s / FRI_MIN_CYCLE_S))
         )
@@ -256,13 +251,8 @@ class FriLink:
         except OSError as exc:
             sock.close()
             raise LinkError(f"cannot bind the FRI port {config.listen_host}:{config.listen_port}: {exc}") from None
-        self._kernel_stamps = False
-        if config.kernel_timestamps and _SO_TIMESTAMPNS is not None:
-            try:
-                sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
-                self._kernel_stamps = True
-            except OSError:
-                pass
+        # kernel arrival stamps: the latency counts the time a measurement waited for this process to wake up
+        self._kernel_stamps = config.kernel_timestamps and enable_kernel_timestamps(sock)
         sock.settimeout(config.recv_timeout_s)
         return sock
 
@@ -365,11 +355,9 @@ class FriLink:
             self.check_link_loss(time.monotonic())
             return False
         now_mono = time.monotonic()
-        if anc:
-            now_real = time.time()
-            sec, nsec = _TIMESPEC.unpack_from(anc[0][2])
-            stamp_real = sec + nsec * 1e-9
-            arrival = now_mono - (now_real - stamp_real)
+        stamp_real = kernel_stamp_s(anc) if anc else None
+        if stamp_real is not None:
+            arrival = now_mono - (time.time() - stamp_real)
         else:
             stamp_real = 0.0
             arrival = now_mono

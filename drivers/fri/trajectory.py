@@ -12,23 +12,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from drivers.fri.codec import frame_to_matrix
+from drivers.fri.motion import DEFAULT_DAMPING, DEFAULT_HOLD_STIFFNESS
 from drivers.types import SETPOINT_DTYPE
-
-DEFAULT_STIFFNESS = (2000.0, 2000.0, 2000.0, 200.0, 200.0, 200.0)  # N/m x3, Nm/rad x3
-DEFAULT_DAMPING = (0.7,) * 6
-
-
-def _as_matrix(frame) -> np.ndarray:
-    frame = np.asarray(frame, dtype=float)
-    if frame.shape == (12,):
-        m = np.eye(4)
-        m[:3, :] = frame.reshape(3, 4)
-        return m
-    if frame.shape in ((4, 4), (3, 4)):
-        m = np.eye(4)
-        m[:3, :] = frame[:3, :]
-        return m
-    raise ValueError(f"a frame is 12 values or a 4x4 matrix, got shape {frame.shape}")
 
 
 def minimum_jerk(s: np.ndarray) -> np.ndarray:
@@ -41,14 +27,14 @@ def point_to_point(
     goal,
     duration_s: float,
     dt_s: float = 0.001,
-    stiffness=DEFAULT_STIFFNESS,
+    stiffness=DEFAULT_HOLD_STIFFNESS,
     damping=DEFAULT_DAMPING,
     tcp_ft=(0.0,) * 6,
 ) -> np.ndarray:
     """A rest-to-rest move from ``start`` to ``goal`` in ``duration_s`` seconds."""
     if not duration_s > 0 or not dt_s > 0:
         raise ValueError("duration_s and dt_s must be positive")
-    a, b = _as_matrix(start), _as_matrix(goal)
+    a, b = frame_to_matrix(start), frame_to_matrix(goal)
     n = int(round(duration_s / dt_s)) + 1
     s = minimum_jerk(np.linspace(0.0, 1.0, n))
     pos = a[:3, 3] + s[:, None] * (b[:3, 3] - a[:3, 3])
@@ -57,7 +43,7 @@ def point_to_point(
     return from_samples(np.arange(n) * dt_s, rot, pos, np.tile(np.asarray(tcp_ft, float), (n, 1)), stiffness, damping)
 
 
-def from_samples(t_s, rotations, positions_m, tcp_ft, stiffness=DEFAULT_STIFFNESS, damping=DEFAULT_DAMPING) -> np.ndarray:
+def from_samples(t_s, rotations, positions_m, tcp_ft, stiffness=DEFAULT_HOLD_STIFFNESS, damping=DEFAULT_DAMPING) -> np.ndarray:
     """Points from per-sample times (s), rotations (n,3,3), positions (n,3) m and
     task-frame wrenches (n,6); stiffness/damping per point (n,6) or one row."""
     t_s = np.asarray(t_s, dtype=float)

@@ -30,8 +30,8 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
-from recorder.conversion import quaternion_xyzw_to_rotation
 from recorder.reader import Episode, load_episode
 
 STATE_NAMES = ("x", "y", "z", "qx", "qy", "qz", "qw", "fx", "fy", "fz", "tx", "ty", "tz")
@@ -91,7 +91,7 @@ def action_vector(item: ExportEpisode, fps: int) -> np.ndarray:
     # The setpoint a cycle sends is what the controller tracks during the next cycle: the one in
     # effect at the next frame was sent one cycle before it.
     at = item.recorded.at_controller_times(ep.krc_t_s + 1.0 / fps - item.recorded.cycle_s)
-    R_base_tcp = quaternion_xyzw_to_rotation(at.setpoint_quaternion_xyzw)
+    R_base_tcp = Rotation.from_quat(at.setpoint_quaternion_xyzw).as_matrix()
     contact = -at.setpoint_wrench
     wrench = np.concatenate(
         (np.einsum("nij,nj->ni", R_base_tcp, contact[:, :3]), np.einsum("nij,nj->ni", R_base_tcp, contact[:, 3:])), axis=1

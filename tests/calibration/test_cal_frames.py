@@ -5,39 +5,37 @@ from scipy.spatial.transform import Rotation
 from calibration.errors import FrameError
 from calibration.frames import (
     WristFrames,
-    fri_frame_to_matrix,
+    as_transform,
     invert_transform,
     make_transform,
-    matrix_to_fri_frame,
     rotate_wrench,
+    sign_continuous,
     skew,
     transform_wrench,
-    wrench_from_fri_tcp_ft,
-    wrench_to_fri_tcp_ft,
 )
+from drivers.fri.codec import frame_to_matrix, matrix_to_frame
 
 RZ90 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
 def test_fri_frame_is_row_major_rotation_then_position():
     values = [0, -1, 0, 0.5, 1, 0, 0, -0.2, 0, 0, 1, 0.9]
-    T = fri_frame_to_matrix(values)
+    T = as_transform(frame_to_matrix(values), "FRI frame")
     np.testing.assert_array_equal(T[:3, :3], RZ90)
     np.testing.assert_array_equal(T[:3, 3], [0.5, -0.2, 0.9])
     np.testing.assert_array_equal(T[3], [0, 0, 0, 1])
-    np.testing.assert_array_equal(matrix_to_fri_frame(T), values)
+    np.testing.assert_array_equal(matrix_to_frame(T), values)
 
 
 def test_fri_frame_float32_round_trip_is_accepted():
     T = make_transform(Rotation.from_euler("xyz", [10, -70, 33], degrees=True).as_matrix(), [0.1, 0.2, 0.3])
-    values32 = matrix_to_fri_frame(T).astype(np.float32)
-    np.testing.assert_allclose(fri_frame_to_matrix(values32), T, atol=1e-6)
+    values32 = matrix_to_frame(T).astype(np.float32)
+    np.testing.assert_allclose(as_transform(frame_to_matrix(values32), "FRI frame"), T, atol=1e-6)
 
 
 @pytest.mark.parametrize(
     "values, message",
     [
-        (np.zeros(11), "12 values"),
         ([2, 0, 0, 0, 0, 2, 0, 0, 0, 0, 2, 0], "orthonormal"),
         ([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, np.nan], "NaN"),
         ([-1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0], "reflection"),
@@ -45,7 +43,22 @@ def test_fri_frame_float32_round_trip_is_accepted():
 )
 def test_bad_fri_frames_are_refused(values, message):
     with pytest.raises(FrameError, match=message):
-        fri_frame_to_matrix(values)
+        as_transform(frame_to_matrix(values), "FRI frame")
+
+
+def test_a_frame_of_the_wrong_size_is_refused():
+    with pytest.raises(ValueError, match="12 values"):
+        frame_to_matrix(np.zeros(11))
+
+
+def test_sign_continuous_flips_each_quaternion_to_its_predecessors_hemisphere():
+    q = Rotation.from_euler("z", np.linspace(0, 300, 40)[:, None], degrees=True).as_quat()
+    flipped = q * np.where(np.arange(40) % 3 == 1, -1.0, 1.0)[:, None]
+    aligned = sign_continuous(flipped)
+    assert np.all(np.einsum("ij,ij->i", aligned[1:], aligned[:-1]) > 0)
+    np.testing.assert_array_equal(aligned[0], flipped[0])
+    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", aligned, q)), 1.0)
+    assert sign_continuous(q[:1]).shape == (1, 4)
 
 
 def test_invert_transform_composes_to_identity():
@@ -82,12 +95,6 @@ def test_wrench_transform_preserves_power_with_twist_adjoint():
 
 def test_rotate_wrench_keeps_reference_point():
     np.testing.assert_allclose(rotate_wrench([1, 0, 0, 0, 2, 0], RZ90), [0, 1, 0, -2, 0, 0], atol=1e-12)
-
-
-def test_fri_tcp_ft_order_swaps_torques():
-    fri = [1.0, 2.0, 3.0, 6.0, 5.0, 4.0]  # Fx Fy Fz Tz Ty Tx
-    np.testing.assert_array_equal(wrench_from_fri_tcp_ft(fri), [1, 2, 3, 4, 5, 6])
-    np.testing.assert_array_equal(wrench_to_fri_tcp_ft([1, 2, 3, 4, 5, 6]), fri)
 
 
 def test_wrench_of_wrong_length_is_refused():

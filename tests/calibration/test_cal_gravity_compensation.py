@@ -7,7 +7,8 @@ from calibration.errors import CalibrationError
 from calibration.frames import WristFrames, make_transform, transform_wrench
 from calibration.gravity_compensation import GravityCompensator
 from calibration.tare import average_window
-from calibration.tool_load import STANDARD_GRAVITY_MPS2, bias_only_load, fit_tool_load, suggested_orientations
+from calibration.poses import suggested_orientations
+from calibration.tool_load import STANDARD_GRAVITY_MPS2, bias_only_load, fit_tool_load
 
 def _frames(wrist):
     return WristFrames(T_flange_sensor=wrist.T_FLANGE_SENSOR, T_sensor_tool=wrist.T_SENSOR_TOOL)

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from calibration.tool_load import check_known_mass, fit_tool_load, suggested_orientations
+from calibration.poses import suggested_orientations
+from calibration.tool_load import check_known_mass, fit_tool_load
 
 MASS_KG = 1.5
 COM_SENSOR_M = np.array([0.01, -0.02, 0.08])

@@ -8,7 +8,8 @@ from calibration.errors import CalibrationFileError, FitQualityError
 from calibration.frames import WristFrames
 from calibration.store import latest_calibration, load_calibration, save_calibration
 from calibration.tare import average_window
-from calibration.tool_load import QualityLimits, fit_tool_load, suggested_orientations
+from calibration.poses import suggested_orientations
+from calibration.tool_load import QualityLimits, fit_tool_load
 
 WHEN = datetime(2026, 12, 13, 10, 15, 30, 123456, tzinfo=timezone.utc)
 

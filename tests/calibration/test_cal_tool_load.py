@@ -4,17 +4,16 @@ from scipy.spatial.transform import Rotation
 
 from calibration.errors import CalibrationError, FitQualityError
 from calibration.tare import average_window
+from calibration.poses import suggested_orientations
 from calibration.tool_load import (
     GRAVITY_BASE_MPS2,
     QualityLimits,
     check_known_mass,
-    cone_orientations,
     fit_quality_problems,
     fit_tool_load,
     gravity_in_sensor,
     pose_regressor,
     require_fit_quality,
-    suggested_orientations,
 )
 
 SAMPLES_PER_POSE = 300
@@ -141,49 +140,7 @@ def test_quality_check_flags_a_disturbed_pose(wrist):
     require_fit_quality(load, QualityLimits(max_force_residual_rms_n=2.0, max_torque_residual_rms_nm=1.0))
 
 
-def test_suggested_orientations_put_gravity_on_each_sensor_axis():
-    start = Rotation.from_euler("xyz", [20, -35, 170], degrees=True).as_matrix()
-    orientations = suggested_orientations(start)
-    assert [o.label for o in orientations] == ["+x", "-x", "+y", "-y", "+z", "-z"]
-    g = np.linalg.norm(GRAVITY_BASE_MPS2)
-    for o in orientations:
-        np.testing.assert_allclose(o.rotation_base_sensor, start @ o.rotation_relative, atol=1e-12)
-        np.testing.assert_allclose(gravity_in_sensor(o.rotation_base_sensor) / g, o.gravity_direction_sensor, atol=1e-12)
-        np.testing.assert_allclose(o.rotation_relative.T @ o.rotation_relative, np.eye(3), atol=1e-12)
-        assert np.linalg.det(o.rotation_relative) == pytest.approx(1.0)
-
-
-def test_suggested_orientations_are_smallest_turns():
-    # Sensor z up at the start: gravity along -z, so -z needs no turn, +z a half turn, the rest 90 deg.
-    tilts = {o.label: o.tilt_deg for o in suggested_orientations(np.eye(3))}
-    assert tilts == pytest.approx({"+x": 90, "-x": 90, "+y": 90, "-y": 90, "+z": 180, "-z": 0})
-
-
 def test_noise_figures_used_are_the_mini45_ones(wrist):
     rng = np.random.default_rng(0)
     samples = wrist.noisy_samples(np.eye(3), 20000, rng)
     np.testing.assert_allclose(samples.std(axis=0), wrist.MINI45_NOISE_STD, rtol=0.03)
-
-
-@pytest.mark.parametrize("tilt_deg", [30.0, 45.0])
-def test_cone_orientations_stay_within_the_tilt_and_identify_the_tool(wrist, tilt_deg):
-    rng = np.random.default_rng(13)
-    start = wrist.random_rotations(1, rng)[0]
-    orientations = cone_orientations(start, tilt_deg=tilt_deg, count=6)
-    u0 = gravity_in_sensor(start) / np.linalg.norm(GRAVITY_BASE_MPS2)
-    for o in orientations:
-        g_unit = gravity_in_sensor(o.rotation_base_sensor) / np.linalg.norm(GRAVITY_BASE_MPS2)
-        np.testing.assert_allclose(g_unit, o.gravity_direction_sensor, atol=1e-12)
-        assert np.degrees(np.arccos(np.clip(g_unit @ u0, -1, 1))) == pytest.approx(tilt_deg)
-    poses = np.array([o.rotation_base_sensor for o in orientations])
-    load = fit_tool_load(poses, _averaged(wrist, poses, rng))
-    assert abs(load.mass_kg - wrist.MASS_KG) / wrist.MASS_KG < 0.02
-    assert np.linalg.norm(load.com_sensor_m - wrist.COM_SENSOR_M) < 0.003
-    assert load.condition_number < (5.5 if tilt_deg == 30.0 else 3.5)
-
-
-def test_cone_settings_are_checked():
-    with pytest.raises(CalibrationError, match="tilt_deg"):
-        cone_orientations(np.eye(3), tilt_deg=0.0)
-    with pytest.raises(CalibrationError, match="count >= 3"):
-        cone_orientations(np.eye(3), count=2)

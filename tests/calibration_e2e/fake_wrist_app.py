@@ -1,7 +1,7 @@
 """An in-process stand-in for the appliance: a rigid arm that reaches every
 commanded pose at once, carrying a known tool on a noisy sensor.
 
-Only what appliance/calibrate.py uses: ``client.status()``,
+Only what appliance/calibration_procedure.py uses: ``client.status()``,
 ``client.samples()`` (a reader of CYCLE_SAMPLE_DTYPE batches) and
 ``execute(points, timeout_s)``. Units: metres, kg, N, N*m.
 """

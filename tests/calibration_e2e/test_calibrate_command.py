@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import appliance.calibrate as procedure
+import appliance.calibration_procedure as procedure
 import appliance.commands.calibrate as command
 from appliance.cli import main
 from calibration.store import latest_calibration

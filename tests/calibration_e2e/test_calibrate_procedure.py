@@ -5,17 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from appliance.calibrate import (
+from appliance.calibration_procedure import (
     CalibrationRefused,
     CalibrationSettings,
     calibration_dir,
-    frame12_to_matrix,
-    plan_orientations,
-    rotation_angle_deg,
     run_calibration,
 )
 from appliance.errors import UserError
+from appliance.motion import rotation_angle_deg
+from calibration.poses import plan_orientations
 from calibration.store import latest_calibration
+from drivers.fri.codec import frame_to_matrix
 from fake_wrist_app import FRAMES, FakeWristApp
 
 FAST = dict(settle_s=0.001, timeout_s=2.0)
@@ -61,7 +61,7 @@ def test_moves_lift_tilt_and_return_to_the_start_pose(tmp_path):
     app = FakeWristApp()
     start = app.pose.copy()
     _run(app, tmp_path, poses=5, tilt_deg=35.0, lift_m=0.1)
-    ends = [frame12_to_matrix(points["cart_pos"][-1]) for points in app.executed]
+    ends = [frame_to_matrix(points["cart_pos"][-1]) for points in app.executed]
     # lift, 5 cone poses, back up to the lifted pose, down to the start
     assert len(ends) == 1 + 5 + 2
     assert np.allclose(ends[0][:3, 3], start[:3, 3] + [0, 0, 0.1]) and np.allclose(ends[0][:3, :3], start[:3, :3])
@@ -225,7 +225,7 @@ def test_bad_settings_are_refused_by_name(tmp_path, settings, message):
 
 def test_plan_orientations_are_the_cone_around_the_start():
     R0 = FRAMES.T_flange_sensor[:3, :3]
-    planned = plan_orientations(R0, CalibrationSettings(poses=4, tilt_deg=30.0))
+    planned = plan_orientations(R0, "cone", tilt_deg=30.0, count=4)
     assert len(planned) == 4
     for o in planned:
         assert rotation_angle_deg(R0, o.rotation_base_sensor) == pytest.approx(30.0)

@@ -14,23 +14,23 @@ import time
 import numpy as np
 import pytest
 
-from appliance.calibrate import (
+from appliance.calibration_procedure import (
     CalibrationRefused,
     CalibrationSettings,
     GuidedMotion,
     calibration_dir,
     emulator_wrist_frames,
-    frame12_to_matrix,
-    rotation_angle_deg,
     run_calibration,
     static_window,
 )
 from appliance.config import Config
 from appliance.errors import UserError
+from appliance.motion import rotation_angle_deg
 from appliance.service import Appliance
 from calibration.gravity_compensation import GravityCompensator
 from calibration.store import latest_calibration
-from calibration.tool_load import cone_orientations
+from calibration.poses import cone_orientations
+from drivers.fri.codec import frame_to_matrix
 from sim.arm_physics import ArmPhysics
 
 SCENE = "planing"
@@ -69,14 +69,14 @@ def app(tmp_path_factory):
 @pytest.fixture(scope="module")
 def calibrated(app, frames):
     data_dir = app.data_dir  # the appliance's own: it reloads the newest file there
-    start = frame12_to_matrix(app.client.status().msr_cart_pos)
+    start = frame_to_matrix(app.client.status().msr_cart_pos)
     events = []
     result = run_calibration(app, frames, data_dir, SETTINGS, progress=events.append)
     return result, data_dir, start, events
 
 
 def _measured(app) -> np.ndarray:
-    return frame12_to_matrix(app.client.status().msr_cart_pos)
+    return frame_to_matrix(app.client.status().msr_cart_pos)
 
 
 def test_recovers_the_mass_within_2_percent_and_the_centre_of_mass_within_3_mm(calibrated, truth):

@@ -137,6 +137,30 @@ def test_mirror_current_command_adds_the_fri_offsets():
     assert cmd["cart_pos"][3] == np.float32(0.002) and cmd["cart_pos"][0] == 1.0
 
 
+def test_fri_tcp_ft_order_swaps_torques_both_ways_and_in_batches():
+    fri = [1.0, 2.0, 3.0, 6.0, 5.0, 4.0]  # Fx Fy Fz Tz Ty Tx
+    np.testing.assert_array_equal(codec.wrench_from_tcp_ft(fri), [1, 2, 3, 4, 5, 6])
+    np.testing.assert_array_equal(codec.wrench_to_tcp_ft([1, 2, 3, 4, 5, 6]), fri)
+    batch = np.array([fri, [0, 0, -20.0, 0.5, 0.25, 0.125]], dtype=np.float32)
+    np.testing.assert_array_equal(codec.wrench_from_tcp_ft(batch), [[1, 2, 3, 4, 5, 6], [0, 0, -20, 0.125, 0.25, 0.5]])
+    np.testing.assert_array_equal(codec.wrench_to_tcp_ft(codec.wrench_from_tcp_ft(batch)), batch)
+
+
+def test_frames_are_row_major_rotation_then_position():
+    values = np.array([0, -1, 0, 0.5, 1, 0, 0, -0.2, 0, 0, 1, 0.9])
+    T = codec.frame_to_matrix(values)
+    np.testing.assert_array_equal(T, [[0, -1, 0, 0.5], [1, 0, 0, -0.2], [0, 0, 1, 0.9], [0, 0, 0, 1]])
+    np.testing.assert_array_equal(codec.matrix_to_frame(T), values)
+    np.testing.assert_array_equal(codec.frame_to_matrix(T), T)  # a 4x4 passes through
+    np.testing.assert_array_equal(codec.frame_to_matrix(T[:3]), T)
+    R, p = codec.frames_to_rotations_positions(np.stack([values, codec.matrix_to_frame(np.eye(4))]))
+    np.testing.assert_array_equal(R, [T[:3, :3], np.eye(3)])
+    np.testing.assert_array_equal(p, [[0.5, -0.2, 0.9], [0, 0, 0]])
+    for bad in (np.zeros(11), np.zeros((3, 3))):
+        with pytest.raises(ValueError, match="12 values"):
+            codec.frame_to_matrix(bad)
+
+
 def test_random_bytes_of_the_right_size_never_crash_the_decoder():
     rng = np.random.default_rng(0)
     for _ in range(500):

@@ -74,7 +74,7 @@ class BlackBoxEmulator:
 
 def sensor_pose_in_robot_frame() -> list[float]:
     """The F/T sensor's pose in the TCP frame: x y z (m) + rotation vector (rad)."""
-    from appliance.calibrate import emulator_wrist_frames
+    from appliance.calibration_procedure import emulator_wrist_frames
 
     T = emulator_wrist_frames("planing").T_flange_sensor
     return [float(v) for v in np.concatenate([T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_rotvec()])]

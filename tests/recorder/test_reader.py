@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
-from recorder.conversion import quaternion_xyzw_to_rotation
 from recorder.mcap_writer import EpisodeWriter
 from recorder.reader import EpisodeReadError, load_episode
 from recorder.synthetic import synthetic_cycles
@@ -26,7 +26,7 @@ def test_native_arrays_equal_the_records(episode_file):
     np.testing.assert_array_equal(ep.cycle, r["cycle"])
     np.testing.assert_allclose(ep.t_s, r["t_host_s"] - 100.0, atol=1e-12)
     np.testing.assert_array_equal(ep.position_m, r["msr_cart_pos"].reshape(-1, 3, 4)[:, :, 3])
-    np.testing.assert_allclose(quaternion_xyzw_to_rotation(ep.quaternion_xyzw), r["msr_cart_pos"].reshape(-1, 3, 4)[:, :, :3], atol=1e-12)
+    np.testing.assert_allclose(Rotation.from_quat(ep.quaternion_xyzw).as_matrix(), r["msr_cart_pos"].reshape(-1, 3, 4)[:, :, :3], atol=1e-12)
     np.testing.assert_array_equal(ep.setpoint_wrench, r["setpoint_tcp_ft"][:, [0, 1, 2, 5, 4, 3]])
     np.testing.assert_array_equal(ep.joint_commanded_rad, r["cmd_jnt_pos"])
     np.testing.assert_array_equal(ep.ft_valid, r["ft_valid"] == 1)

@@ -9,7 +9,7 @@ import pytest
 
 from sim.arm_physics import CART_IMP, JNT_IMP, POSITION, ArmPhysics, ArmPhysicsError
 from drivers.fri.codec import CMD_DTYPE, MSR_DTYPE
-from sim.kinematics import frame12_from_pose
+from drivers.fri.codec import matrix_to_frame
 
 G_WORLD = np.array([0.0, 0.0, -9.81])
 HOME_Q = np.array([0.0, -0.875278, 0.0, 1.593935, 0.0, -0.67238, 0.0])
@@ -29,7 +29,7 @@ def _fresh(arm):
 
 def cart_command(pose: np.ndarray, stiffness=(4000, 4000, 4000, 300, 300, 300), force=(0, 0, 0, 0, 0, 0)):
     cmd = np.zeros((), CMD_DTYPE)
-    cmd["cart_pos"] = frame12_from_pose(pose)
+    cmd["cart_pos"] = matrix_to_frame(pose)
     cmd["cart_stiffness"] = stiffness
     cmd["cart_damping"] = 0.7
     cmd["add_tcp_ft"] = force
@@ -184,7 +184,7 @@ def test_measurement_fields(arm):
     msr = np.zeros((), MSR_DTYPE)
     arm.fill_measurement(msr)
     np.testing.assert_allclose(msr["msr_jnt_pos"], q, atol=1e-6)
-    np.testing.assert_allclose(msr["msr_cart_pos"], frame12_from_pose(arm.forward_kinematics(q)), atol=1e-6)
+    np.testing.assert_allclose(msr["msr_cart_pos"], matrix_to_frame(arm.forward_kinematics(q)), atol=1e-6)
     jacp, jacr = np.zeros((3, 7)), np.zeros((3, 7))
     mujoco.mj_jacSite(arm.model, arm.data, jacp, jacr, arm.model.site("tcp").id)
     jac = msr["jacobian"].reshape(6, 7)
@@ -327,7 +327,7 @@ def test_a_planing_stroke_keeps_the_normal_force_steady_and_feels_coulomb_fricti
     target = home.copy()
     for i in range(1500):  # 0.1 m/s along the board (base +y)
         target[1, 3] = home[1, 3] + 1e-4 * i
-        cmd["cart_pos"] = frame12_from_pose(target)
+        cmd["cart_pos"] = matrix_to_frame(target)
         arm.step(cmd, CART_IMP)
         if i >= 300:
             forces.append(arm.contact_normal_force_n())

@@ -5,6 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from drivers.fri.codec import frame_to_matrix, matrix_to_frame
 from sim.arm_physics import MODELS_DIR, SCENES
 from sim.kinematics import (
     DH_ALPHA_RAD,
@@ -13,8 +14,6 @@ from sim.kinematics import (
     KinematicsError,
     dh_flange_pose,
     dh_transform,
-    frame12_from_pose,
-    pose_from_frame12,
 )
 
 GAZ_2016_LINK_MASSES_KG = [4.19, 4.30, 3.66, 2.38, 1.70, 0.40, 0.65]
@@ -149,10 +148,10 @@ def test_gravity_at_stretched_up_pose_vanishes_and_horizontal_arm_is_total_momen
 
 def test_fri_frame_round_trip_and_shape_errors():
     pose = dh_flange_pose(np.array([0.1, -0.4, 0.3, 1.2, -0.2, 0.5, 0.9]))
-    frame = frame12_from_pose(pose)
+    frame = matrix_to_frame(pose)
     np.testing.assert_array_equal(frame[[3, 7, 11]], pose[:3, 3])  # [R|p] row-major
-    np.testing.assert_array_equal(pose_from_frame12(frame), pose)
-    with pytest.raises(KinematicsError, match="12 values"):
-        pose_from_frame12(np.zeros(9))
+    np.testing.assert_array_equal(frame_to_matrix(frame), pose)
+    with pytest.raises(ValueError, match="12 values"):
+        frame_to_matrix(np.zeros(9))
     with pytest.raises(KinematicsError, match=r"shape \(7,\)"):
         dh_flange_pose(np.zeros(6))

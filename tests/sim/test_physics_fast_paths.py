@@ -14,7 +14,7 @@ import pytest
 
 from drivers.fri.codec import CMD_DTYPE, new_measurement
 from sim.arm_physics import CART_IMP, JNT_IMP, POSITION, ArmPhysics, ArmPhysicsError
-from sim.kinematics import frame12_from_pose
+from drivers.fri.codec import matrix_to_frame
 
 MEASURED = ("msr_jnt_pos", "msr_cart_pos", "msr_jnt_trq", "est_ext_jnt_trq", "est_ext_tcp_ft",
             "jacobian", "mass_matrix", "gravity")
@@ -32,7 +32,7 @@ def _fresh(arm):
 
 def press_command(arm: ArmPhysics) -> np.ndarray:
     cmd = np.zeros((), CMD_DTYPE)
-    cmd["cart_pos"] = frame12_from_pose(arm.tcp_pose())
+    cmd["cart_pos"] = matrix_to_frame(arm.tcp_pose())
     cmd["cart_stiffness"] = (4000, 4000, 0, 300, 300, 300)
     cmd["cart_damping"] = 0.7
     cmd["add_tcp_ft"] = (0, 0, -20.0, 0, 0, 0)
@@ -56,7 +56,7 @@ def test_a_cartesian_record_whose_fields_change_acts_like_the_same_command_as_a_
             if i >= 200:  # target moves every step
                 target = home.copy()
                 target[1, 3] += 1e-4 * (i - 200)
-                cmd["cart_pos"] = frame12_from_pose(target)
+                cmd["cart_pos"] = matrix_to_frame(target)
             if i == 450:
                 cmd["add_tcp_ft"][2] = -30.0
             step_cmd = cmd if kind == "record" else {name: np.array(cmd[name]) for name in CMD_DTYPE.names}

@@ -1,4 +1,9 @@
-"""The guided wrist calibration: tool load (mass, centre of mass, F/T biases).
+"""The guided wrist calibration procedure: tool load (mass, centre of mass, F/T biases).
+
+The procedure on a running appliance: moves, waits, measures, fits, saves. The math it
+uses is in ``calibration/`` (poses: planning the orientations; static_window: is a
+window still and at which orientation; tool_load: the fit); the ``appliance calibrate``
+command (appliance/commands/calibrate.py) runs it from the command line.
 
 ``run_calibration(app, frames, data_dir, settings)`` starts from the pose the
 arm holds, optionally lifts it clear of the table, then visits a set of
@@ -33,29 +38,17 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from appliance.errors import UserError
+from appliance.motion import CheckedMotion, rotation_angle_deg
 from calibration.errors import CalibrationError
 from calibration.frames import WristFrames, invert_transform
+from calibration.poses import PATTERNS, CalibrationOrientation, plan_orientations
+from calibration.static_window import StaticWindow, measure_window
 from calibration.store import CalibrationRecord, latest_calibration, save_calibration
 from calibration.tare import WindowAverage, average_window
-from calibration.tool_load import (
-    GRAVITY_BASE_MPS2,
-    CalibrationOrientation,
-    QualityLimits,
-    ToolLoad,
-    cone_orientations,
-    fit_quality_problems,
-    fit_tool_load,
-    suggested_orientations,
-)
-from appliance.motion import CheckedMotion, frame_matrix, rotation_angle_deg
+from calibration.tool_load import QualityLimits, ToolLoad, fit_quality_problems, fit_tool_load
 from drivers.fri.motion import DEFAULT_DAMPING, DEFAULT_HOLD_STIFFNESS
 
 CALIBRATION_SUBDIR = "calibration"
-PATTERNS = ("cone", "axes")
-# Poses within this angle (deg) of the start orientation count as the start itself.
-_SAME_ORIENTATION_DEG = 1.0
-# A nominal tool used only to dry-run the fit on a planned set of orientations.
-_NOMINAL_MASS_KG = 1.0
 
 
 class CalibrationRefused(UserError):
@@ -241,72 +234,6 @@ def robot_wrist_frames(config, data_dir: str | Path) -> WristFrames:
         return WristFrames(T_flange_sensor=T, T_sensor_tool=invert_transform(T))
 
 
-frame12_to_matrix = frame_matrix  # FRI 12-float [R|p] row-major to 4x4 (metres)
-
-
-def _project_to_rotation(M: np.ndarray) -> np.ndarray:
-    """Nearest rotation matrix to M (the chordal mean of averaged rotations)."""
-    U, _, Vt = np.linalg.svd(M)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    return U @ D @ Vt
-
-
-def plan_orientations(R_base_sensor_start: np.ndarray, settings: CalibrationSettings) -> list[CalibrationOrientation]:
-    """The orientations to visit after the start one.
-
-    Before anything moves, the planned set (with the start) is dry-run
-    through the fit with a nominal tool, so a set that is too small, too
-    parallel or badly conditioned is refused here, naming why.
-    """
-    if settings.pattern == "cone":
-        planned = cone_orientations(R_base_sensor_start, settings.tilt_deg, settings.poses)
-    else:
-        planned = [
-            o for o in suggested_orientations(R_base_sensor_start)
-            if _SAME_ORIENTATION_DEG < o.tilt_deg <= settings.tilt_deg + 1e-9
-        ]
-    rotations = np.stack([R_base_sensor_start] + [o.rotation_base_sensor for o in planned])
-    nominal = ToolLoad(
-        mass_kg=_NOMINAL_MASS_KG, com_sensor_m=np.array([0.0, 0.0, 0.05]), force_bias_n=np.zeros(3),
-        torque_bias_nm=np.zeros(3), force_residual_rms_n=0.0, torque_residual_rms_nm=0.0,
-        condition_number=1.0, pose_residuals=np.zeros((1, 6)), gravity_base_mps2=np.array(GRAVITY_BASE_MPS2),
-    )
-    wrenches = np.stack([nominal.static_wrench(R) for R in rotations])
-    try:
-        fit_tool_load(rotations, wrenches, max_condition_number=settings.limits.max_condition_number)
-    except CalibrationError as exc:
-        raise UserError(
-            f"the planned calibration poses cannot identify the tool ({len(rotations)} orientations, "
-            f"pattern {settings.pattern}, tilt {settings.tilt_deg:g} deg): {exc}"
-        ) from None
-    return planned
-
-
-@dataclass(frozen=True)
-class StaticWindow:
-    """Consecutive cycle samples carrying F/T data while the arm was still.
-
-    ``samples``: the CYCLE_SAMPLE_DTYPE records (all with ft_valid);
-    ``R_base_sensor``: mean measured sensor orientation of the window;
-    ``motion_deg`` / ``motion_m``: largest deviation of a sample's measured
-    orientation / position from the window mean.
-    """
-
-    samples: np.ndarray
-    R_base_sensor: np.ndarray
-    motion_deg: float
-    motion_m: float
-
-    @property
-    def wrenches(self) -> np.ndarray:
-        """(n, 6) sensor-frame wrenches, N and N*m."""
-        return self.samples["ft_wrench"]
-
-    def rotations_base_sensor(self, R_msr_sensor: np.ndarray) -> np.ndarray:
-        """(n, 3, 3) per-sample measured sensor orientations."""
-        return self.samples["msr_cart_pos"].reshape(-1, 3, 4)[:, :, :3] @ R_msr_sensor
-
-
 def static_window(
     client,
     R_msr_sensor: np.ndarray,
@@ -329,17 +256,13 @@ def static_window(
         samples = _collect(client, count, deadline, label)
         if samples is None:
             break
-        frames = samples["msr_cart_pos"].reshape(-1, 3, 4)
-        R_bs = frames[:, :, :3] @ R_msr_sensor
-        R_mean = _project_to_rotation(R_bs.mean(axis=0))
-        motion_deg = max(rotation_angle_deg(R_mean, R) for R in R_bs)
-        positions = frames[:, :, 3]
-        motion_m = float(np.linalg.norm(positions - positions.mean(axis=0), axis=1).max())
-        if motion_deg <= max_motion_deg and motion_m <= max_motion_m:
-            return StaticWindow(samples=samples, R_base_sensor=R_mean, motion_deg=motion_deg, motion_m=motion_m)
-        last_motion = (motion_deg, motion_m)
+        window = measure_window(samples, R_msr_sensor)
+        if window.is_still(max_motion_deg, max_motion_m):
+            return window
+        last_motion = (window.motion_deg, window.motion_m)
         if on_moving is not None:
-            on_moving(f"arm not still yet ({motion_deg:.2f} deg, {1000 * motion_m:.2f} mm), averaging again")
+            on_moving(f"arm not still yet ({window.motion_deg:.2f} deg, {1000 * window.motion_m:.2f} mm), "
+                      "averaging again")
     status = client.status()
     ft_state = "connected" if status.ft_connected else (status.ft_error or "not connected")
     raise UserError(
@@ -433,7 +356,10 @@ class _Procedure:
         T_centre = T_start.copy()
         T_centre[2, 3] += s.lift_m
         R_start_sensor = T_start[:3, :3] @ self.R_msr_sensor
-        planned = plan_orientations(R_start_sensor, s)
+        try:
+            planned = plan_orientations(R_start_sensor, s.pattern, s.tilt_deg, s.poses, s.limits.max_condition_number)
+        except CalibrationError as exc:
+            raise UserError(str(exc)) from None
         self.pose_count = len(planned) + 1
         self._say("plan", 0, "start", f"{self.pose_count} orientations ({s.pattern}, tilt {s.tilt_deg:g} deg)")
         try:
