@@ -15,8 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: tests.learning.demos
 
 import numpy as np
 
@@ -96,7 +95,7 @@ def bench_dmp(reference) -> None:
 
 
 def bench_reproduction() -> None:
-    from learning.demos import planing_stroke, reaching_with_force
+    from tests.learning.demos import planing_stroke, reaching_with_force
     t, y = reaching_with_force()
     rolled = fit_dmp(t, y, 50).rollout(t[1] - t[0]).positions
     error = np.sqrt(np.mean((rolled - y) ** 2, axis=0)) / np.ptp(y, axis=0)
@@ -120,7 +119,7 @@ def bench_reproduction() -> None:
 
 
 def bench_structured_noise() -> None:
-    from learning.demos import planing_stroke
+    from tests.learning.demos import planing_stroke
     from appliance.learning import Exploration
     t, y = planing_stroke()
     model = fit_dmp(t, y, 14)

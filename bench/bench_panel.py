@@ -31,12 +31,11 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests" / "ui"))
+sys.path.insert(0, str(ROOT))  # the repository root: tests.support
 
-from browser import open_panel, take_control  # noqa: E402
-from conftest import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
-from real_appliance import start_appliance  # noqa: E402
-from scenarios import button_latencies_ms  # noqa: E402
+from tests.support.browser import CHROMIUM, CHROMIUM_ARGS, open_panel, take_control  # noqa: E402
+from tests.support.real_appliance import start_appliance  # noqa: E402
+from tests.support.scenarios import button_latencies_ms  # noqa: E402
 
 from ui.panel import Panel  # noqa: E402
 

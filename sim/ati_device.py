@@ -1,4 +1,4 @@
-"""Emulated ATI NETCANOEM board (Mini45 SI-145-5) answering on a CAN bus.
+"""Emulated ATI NETCANOEM board (a Mini45: SI-145-5 range by default, sim/emulator.py sets SI-580-20) on a CAN bus.
 
 The device turns a true wrench (N, Nm, sensor frame; from ``wrench_source``,
 e.g. the MuJoCo force/torque sensor) into raw strain-gauge counts:
@@ -156,7 +156,7 @@ class EmulatedNetCanOem:
         """rated_range (6,) N/Nm: the calibration's range (gauges saturate ~1.25x beyond);
         noise_std (6,) N/Nm 1 sigma; offset (6,) N/Nm zero offset;
         drift_per_kelvin (6,) N/K, Nm/K; calibration_matrix (6, 6) counts per
-        gauge count (default: a Mini45 SI-145-5-like matrix for N and Nm
+        gauge count (default: a Mini45-like matrix for ``rated_range``, N and Nm
         counts); force/torque_unit_code: the units the counts are in."""
         codec.check_base_id(base_id)
         self.bus = bus

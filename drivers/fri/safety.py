@@ -283,6 +283,9 @@ class StepLimiter:
         return clamped
 
     def _rotate_toward(self, cur: np.ndarray, tgt: np.ndarray, cos_angle: float) -> None:
+        # Rodrigues by hand rather than scipy's Rotation (from_matrix, as_rotvec, from_rotvec):
+        # this runs in the 1 kHz cycle, and measured 23 us a call against 197 us for the
+        # Rotation version (CPU time, best of 5 x 20000 calls, the shared 2-core host).
         r_cur = cur[:, :3].copy()
         rel = r_cur.T @ tgt[:, :3]
         angle = math.acos(cos_angle)

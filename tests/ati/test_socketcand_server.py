@@ -113,13 +113,19 @@ def test_frames_of_one_client_reach_the_others(device_server):
 
 def test_bridge_to_a_python_can_bus(bus_pair):
     server_bus, device_bus = bus_pair
-    device = EmulatedNetCanOem(device_bus, constant_wrench(np.zeros(6))).start()
+    load = np.array([3.0, -4.0, 25.0, 0.1, -0.2, 0.05])  # N, N m
+    device = EmulatedNetCanOem(device_bus, constant_wrench(load), noise_std=np.zeros(6), offset=np.zeros(6),
+                               drift_per_kelvin=np.zeros(6)).start()
     try:
         with SocketcandServer(bus=server_bus) as server:
             bus = can.Bus(interface="socketcand", host=server.host, port=server.port, channel="can0")
             with NetCanOemSensor(bus) as sensor:
                 assert sensor.connect().firmware == "2.1.307"
-                assert sensor.read(0.5) is not None
+                sample = sensor.read(0.5)  # raises FtTimeoutError when nothing comes back
+                assert sample.status == 0 and not sample.saturated
+                # the gauge counts are integers: a few mN of quantisation through the calibration matrix
+                error = np.abs(sample.wrench - load)
+                assert np.all(error < [0.02, 0.02, 0.02, 1e-3, 1e-3, 1e-3]), error
     finally:
         device.stop()
 

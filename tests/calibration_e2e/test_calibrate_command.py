@@ -9,7 +9,7 @@ import appliance.calibration_procedure as procedure
 import appliance.commands.calibrate as command
 from appliance.cli import main
 from calibration.store import latest_calibration
-from fake_wrist_app import FRAMES, FakeWristApp
+from tests.support.fake_wrist_app import FRAMES, FakeWristApp
 
 
 class _CliApp(FakeWristApp):

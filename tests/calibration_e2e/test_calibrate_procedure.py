@@ -16,7 +16,7 @@ from appliance.motion import rotation_angle_deg
 from calibration.poses import plan_orientations
 from calibration.store import latest_calibration
 from drivers.fri.codec import frame_to_matrix
-from fake_wrist_app import FRAMES, FakeWristApp
+from tests.support.fake_wrist_app import FRAMES, FakeWristApp
 
 FAST = dict(settle_s=0.001, timeout_s=2.0)
 

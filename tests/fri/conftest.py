@@ -1,16 +1,11 @@
 """Fixtures for the link tests: an in-process FriLink on an ephemeral
 loopback port and a FakeKrc talking to it in lockstep."""
-import sys
-from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from link_bench import LinkBench  # noqa: E402
-
-from drivers.fri.link import LinkConfig  # noqa: E402
-from drivers.fri.safety import SafetyLimits  # noqa: E402
+from drivers.fri.link import LinkConfig
+from drivers.fri.safety import SafetyLimits
+from tests.support.link_bench import LinkBench
 
 
 @pytest.fixture

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from drivers.fri import codec
+from drivers.fri.plausibility import Implausible, MeasurementCheck
 
 PI_BYTES = bytes.fromhex("db0f4940")  # 0x40490FDB little-endian: float32 pi
 
@@ -161,11 +162,27 @@ def test_frames_are_row_major_rotation_then_position():
             codec.frame_to_matrix(bad)
 
 
-def test_random_bytes_of_the_right_size_never_crash_the_decoder():
+@pytest.mark.parametrize("size,datagram_id,decode", [(916, 0x2006, codec.decode_measurement),
+                                                      (376, 0x1005, codec.decode_command)])
+def test_random_bodies_behind_a_valid_header_decode_to_their_own_bytes(size, datagram_id, decode):
+    """A valid header gets past the size and id checks, so every field of a random body is decoded:
+    the record must be the datagram's bytes at the documented offsets, whatever they hold (NaNs too)."""
     rng = np.random.default_rng(0)
-    for _ in range(500):
-        buf = rng.integers(0, 256, 916, dtype=np.uint8).tobytes()
-        try:
-            codec.decode_measurement(buf)
-        except codec.FriDecodeError:
-            pass
+    offsets = MSR_OFFSETS if size == 916 else CMD_OFFSETS
+    for _ in range(300):
+        buf = bytearray(rng.integers(0, 256, size, dtype=np.uint8).tobytes())
+        struct.pack_into("<4H", buf, 0, int(rng.integers(65536)), int(rng.integers(65536)), size, datagram_id)
+        rec = decode(bytes(buf))
+        assert codec.encode(rec.copy()) == bytes(buf)
+        for name, offset in offsets.items():
+            assert rec[name].tobytes() == bytes(buf[offset:offset + rec.dtype.fields[name][0].itemsize]), name
+
+
+def test_random_bodies_never_pass_or_crash_the_plausibility_check():
+    rng = np.random.default_rng(1)
+    rx = bytearray(916)
+    check = MeasurementCheck(rx, max_gap_cycles=10)
+    for _ in range(300):
+        rx[:] = rng.integers(0, 256, 916, dtype=np.uint8).tobytes()
+        struct.pack_into("<4H", rx, 0, int(rng.integers(65536)), 0, 916, 0x2006)
+        assert check.check() != Implausible.NONE

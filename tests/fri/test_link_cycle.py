@@ -4,13 +4,12 @@ import socket
 import numpy as np
 import pytest
 
-from fri_fake_krc import HOME_FRAME
-
 from drivers.fri import codec
 from drivers.fri.codec import FLAGS_FOR_CONTROL, ControlMode, CmdFlags, FriQuality, FriState, KrlStrategy
 from drivers.fri.link import ControlResult
 from drivers.fri.stats import Counter
 from drivers.types import LinkMode
+from tests.support.fri_fake_krc import HOME_FRAME
 
 CART_FLAGS = int(FLAGS_FOR_CONTROL[ControlMode.CART_IMP])
 

@@ -2,13 +2,12 @@
 import numpy as np
 import pytest
 
-from fri_fake_krc import trajectory
-
 from drivers.fri.codec import FriState
 from drivers.fri.link import ControlResult, LinkConfig, TrajectoryState
 from drivers.fri.process import ControlOp, LinkProcess
 from drivers.fri.safety import SafetyLimits
 from drivers.types import LinkMode, SafetyFlag
+from tests.support.fri_fake_krc import trajectory
 
 emulator = pytest.importorskip("sim.emulator")
 

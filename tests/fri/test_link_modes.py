@@ -4,13 +4,12 @@ import time
 import numpy as np
 import pytest
 
-from fri_fake_krc import HOME_FRAME, frame, trajectory
-
 from drivers.fri.codec import FriState
 from drivers.fri.link import ControlResult, TrajectoryState
 from drivers.fri.safety import SafetyLimits
 from drivers.fri.stats import Counter
 from drivers.types import LinkMode, SafetyFlag
+from tests.support.fri_fake_krc import HOME_FRAME, frame, trajectory
 
 
 def _commanding(bench):

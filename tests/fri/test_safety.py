@@ -4,8 +4,6 @@ import math
 import numpy as np
 import pytest
 
-from fri_fake_krc import frame, trajectory
-
 from drivers.fri.safety import (
     STEP_ROTATION,
     STEP_TRANSLATION,
@@ -16,6 +14,7 @@ from drivers.fri.safety import (
     clamp_to_workspace,
     clamp_wrench,
 )
+from tests.support.fri_fake_krc import frame, trajectory
 
 LIMITS = SafetyLimits()
 

@@ -21,15 +21,14 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fri_fake_krc import frame, trajectory
-from link_bench import LinkBench
-
 from drivers.fri import codec
 from drivers.fri.codec import ControlMode, FriState
 from drivers.fri.link import LinkConfig
 from drivers.fri.safety import SafetyLimits
 from drivers.fri.setpoint import AGREE_M, QUIET_CYCLES
 from drivers.types import LinkMode
+from tests.support.fri_fake_krc import frame, trajectory
+from tests.support.link_bench import LinkBench
 
 LIMITS = SafetyLimits()
 F32 = 2e-6  # float32 on the wire

@@ -1,12 +1,8 @@
 """Fixtures of the end-to-end robot path tests (see robot_rig.py)."""
-import sys
-from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from robot_rig import Rig, lenient_quality  # noqa: E402
+from tests.support.robot_rig import Rig, lenient_quality
 
 
 @pytest.fixture(scope="module")

@@ -10,14 +10,13 @@ is the point (robust on a loaded machine), real time where timing is.
 import numpy as np
 import pytest
 
-from robot_rig import POS, SampleLog
-
 from drivers.fri.codec import FriQuality, FriState
 from drivers.fri.link import TrajectoryState
 from drivers.fri.safety import SafetyLimits
 from drivers.fri.trajectory import point_to_point
 from drivers.types import LinkMode
 from sim.ati_device import DEFAULT_OFFSET, MINI45_NOISE_STD
+from tests.support.robot_rig import POS, SampleLog
 
 BOARD_TOP_Z_M = 0.03  # sim/models/scene_planing.xml: board top on the table at z = 0
 PRESS_STIFFNESS = (4000.0, 4000.0, 0.0, 200.0, 200.0, 200.0)

@@ -1,11 +1,7 @@
-import sys
-from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from blackbox import BlackBoxEmulator, free_udp_port  # noqa: E402
+from tests.support.blackbox import BlackBoxEmulator, free_udp_port
 
 
 @pytest.fixture(scope="session")

@@ -7,9 +7,9 @@ import sys
 import numpy as np
 import pytest
 
-from blackbox import ROOT, krc_config, sensor_pose_in_robot_frame
 from calibration.store import latest_calibration
 from sim.arm_physics import ArmPhysics
+from tests.support.blackbox import ROOT, krc_config, sensor_pose_in_robot_frame
 
 
 def test_calibrate_on_a_krc(black_box, tmp_path):

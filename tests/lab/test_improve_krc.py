@@ -14,7 +14,7 @@ from pathlib import Path
 
 from appliance.store import SessionStore
 from appliance.trials.planing_session import PlaningSession
-from blackbox import BOARD_TOP_Z_M, ROOT, krc_config
+from tests.support.blackbox import BOARD_TOP_Z_M, ROOT, krc_config
 
 COUNTS = ["--strokes-ip", "1", "--strokes-exp", "2", "--strokes-up", "1"]  # the smallest session: 7 strokes
 TOTAL = 7

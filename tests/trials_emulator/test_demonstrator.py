@@ -3,10 +3,9 @@ the knob-to-handle hand-over, human variability, robustness to a slow planner, r
 import numpy as np
 import pytest
 
-from physics_bench import PhysicsBench
-
 from sim.demonstrator import EmulatedHand, HandCommandError, HumanVariation, ScriptedDemonstrator, knob_share
 from sim.planing import demo_spec
+from tests.support.physics_bench import PhysicsBench
 
 
 def stroke_log(bench, summary):

@@ -1,18 +1,13 @@
 """The must-show scenarios in real headless Chromium against the REAL
 appliance (appliance.service.Appliance running the emulator at 1 kHz)."""
-import sys
-from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-import scenarios  # noqa: E402
-from conftest import ARTIFACTS  # noqa: E402
-from real_appliance import start_appliance  # noqa: E402
-
-from ui.access import TOKEN_FILE  # noqa: E402
-from appliance.api import supports_improvement  # noqa: E402
+from tests.support import scenarios
+from tests.support.browser import ARTIFACTS
+from tests.support.real_appliance import start_appliance
+from ui.access import TOKEN_FILE
+from appliance.api import supports_improvement
 
 # The longer scenarios (minutes of browser + emulator time) are `slow`: `make soak`.
 # Their fake-appliance twins in test_browser_fake.py run by default.

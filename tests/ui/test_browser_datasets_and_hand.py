@@ -2,7 +2,6 @@
 export and download, and of the draggable hand in the 3D view."""
 import csv
 import io
-import sys
 import time
 import zipfile
 from pathlib import Path
@@ -10,10 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from browser import button, confirm_motion, open_panel, open_tab, take_control, wait_for_button, wait_until  # noqa: E402
-from browser_extra import (  # noqa: E402
+from tests.support.browser import (ARTIFACTS, button, confirm_motion, open_panel, open_tab, take_control, wait_for_button,
+                                   wait_until)
+from tests.support.browser_extra import (
     aim_camera,
     checkbox,
     choose,
@@ -23,9 +21,7 @@ from browser_extra import (  # noqa: E402
     scene_pixels,
     screenshot_on_failure,
 )
-from conftest import ARTIFACTS  # noqa: E402
-
-from ui.tab_demos import HAND_N_PER_M  # noqa: E402
+from ui.tab_demos import HAND_N_PER_M
 
 HAND_BOX = "Teach with the hand (emulator)"
 CAMERA_OFFSET_M = (0.0, -0.6, 0.2)  # look at the handle from -y, a little from above: x runs right, z up on screen

@@ -1,18 +1,13 @@
 """The must-show scenarios in real headless Chromium against the FAKE appliance
 (a test double, tests/ui/fake_appliance.py); the same scenarios run against
 the real appliance in test_browser_appliance.py."""
-import sys
-from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-import scenarios  # noqa: E402
-from conftest import ARTIFACTS  # noqa: E402
-from fake_appliance import FakeAppliance  # noqa: E402
-
-from ui.access import TOKEN_FILE  # noqa: E402
+from tests.support import scenarios
+from tests.support.browser import ARTIFACTS
+from tests.support.fake_appliance import FakeAppliance
+from ui.access import TOKEN_FILE
 
 MOTION_CALLS = ("set_mode", "run_scripted_demonstrator", "calibrate", "start_improvement")
 

@@ -1,22 +1,17 @@
 """The panel's Improve tab on hardware = "krc" against `appliance emulator --black-box` in another
 process, in headless Chromium: register the board (guarded contacts; shown in the 3D view), start a
 session planing the board's typical stroke, run two strokes whose chips the MT-SICS balance weighs."""
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-sys.path.append(str(Path(__file__).resolve().parents[1] / "lab"))
-
-from blackbox import BOARD_TOP_Z_M, BlackBoxEmulator, free_udp_port, krc_config  # noqa: E402
-from browser import button, confirm_motion, open_panel, open_tab, take_control, wait_until  # noqa: E402
-from browser_extra import choose  # noqa: E402
-
-from appliance.config import load_config  # noqa: E402
-from appliance.service import Appliance  # noqa: E402
-from ui.tab_improve import TYPICAL_STROKE  # noqa: E402
+from appliance.config import load_config
+from appliance.service import Appliance
+from tests.support.blackbox import BOARD_TOP_Z_M, BlackBoxEmulator, free_udp_port, krc_config
+from tests.support.browser import button, confirm_motion, open_panel, open_tab, take_control, wait_until
+from tests.support.browser_extra import choose
+from ui.tab_improve import TYPICAL_STROKE
 
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "ui"
 

@@ -1,19 +1,14 @@
 """A web page from another origin, open in the operator's browser, cannot
 talk to the panel: its websocket is closed before a single message, while
 the panel's own page works (headless Chromium)."""
-import sys
 import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
-from pathlib import Path
 
 import pytest
 import viser
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from browser import LOAD_TIMEOUT_MS, open_panel, wait_for_button  # noqa: E402
-
-from ui.access import POLICY_VIOLATION, origin_allowed  # noqa: E402
+from tests.support.browser import LOAD_TIMEOUT_MS, open_panel, wait_for_button
+from ui.access import POLICY_VIOLATION, origin_allowed
 
 PROBE_JS = """
 (url) => new Promise((resolve) => {

@@ -2,28 +2,23 @@
 import math
 import os
 import stat
-import sys
 import threading
 import urllib.request
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from fake_appliance import FakeAppliance  # noqa: E402
-
-from appliance.api import LinkStatus, LiveState, MotionPreview  # noqa: E402
-from appliance.errors import UserError  # noqa: E402
-from ui.access import AccessError, TokenGate, is_loopback, load_or_create_token, token_required  # noqa: E402
-from ui.control import ControlArbiter  # noqa: E402
-from appliance.api import supports_improvement  # noqa: E402
-from ui.live import SlidingWindow, status_markdown  # noqa: E402
-from ui.preview import motion_preview, preview_markdown  # noqa: E402
-from ui.tab_datasets import archive_bytes  # noqa: E402
-from ui.tab_demos import HAND_MAX_N, HAND_N_PER_M, episode_curves, hand_force  # noqa: E402
-from ui.tab_improve import parse_grams, report_markdown  # noqa: E402
+from appliance.api import LinkStatus, LiveState, MotionPreview
+from appliance.errors import UserError
+from tests.support.fake_appliance import FakeAppliance
+from ui.access import AccessError, TokenGate, is_loopback, load_or_create_token, token_required
+from ui.control import ControlArbiter
+from appliance.api import supports_improvement
+from ui.live import SlidingWindow, status_markdown
+from ui.preview import motion_preview, preview_markdown
+from ui.tab_datasets import archive_bytes
+from ui.tab_demos import HAND_MAX_N, HAND_N_PER_M, episode_curves, hand_force
+from ui.tab_improve import parse_grams, report_markdown
 
 
 def test_token_is_created_once_with_owner_only_permissions(tmp_path):

@@ -2,8 +2,25 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 LOAD_TIMEOUT_MS = 60_000
+CHROMIUM = "/usr/bin/chromium"
+ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "ui"  # screenshots of the browser tests
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    # Two pages (two panel clients) run at once: keep the one behind from being throttled.
+    "--disable-renderer-backgrounding",
+    "--disable-background-timer-throttling",
+    "--disable-backgrounding-occluded-windows",
+]
 
 
 def open_panel(context, url: str):

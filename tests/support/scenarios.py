@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from browser import (
+from tests.support.browser import (
     button,
     confirm_motion,
     fill_number,

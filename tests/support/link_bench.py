@@ -1,10 +1,10 @@
 """An in-process FriLink on an ephemeral loopback port, its rings, and a
 FakeKrc talking to it in lockstep."""
-from fri_fake_krc import FakeKrc
 
 from drivers.fri.link import FriLink, LinkConfig
 from drivers.ring import ShmRing
 from drivers.types import CYCLE_SAMPLE_DTYPE, SETPOINT_DTYPE
+from tests.support.fri_fake_krc import FakeKrc
 
 
 class LinkBench:

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from browser import LOAD_TIMEOUT_MS, button, wait_until
+from tests.support.browser import LOAD_TIMEOUT_MS, button, wait_until
 
 
 def choose(page, label: str, option: str) -> None:
