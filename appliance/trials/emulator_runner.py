@@ -49,7 +49,7 @@ from appliance.motion import CheckedMotion, MotionError
 from appliance.trials.stroke_runner import (MAX_COMMANDED_FORCE_N, StrokeOutcome, StrokeRunner, StrokeRunnerError,
                                             validated_rollout)
 from calibration.frames import sign_continuous
-from drivers.fri.codec import frame_to_matrix
+from drivers.fri.codec import frame_to_matrix, frames_to_rotations_positions
 from drivers.fri.link import TrajectoryState
 from drivers.fri.motion import DEFAULT_DAMPING, DEFAULT_HOLD_STIFFNESS
 from drivers.fri.trajectory import from_samples
@@ -76,8 +76,8 @@ def rotation_from_wxyz(quaternion_wxyz: np.ndarray) -> np.ndarray:
 
 def wxyz_from_frames(frames12: np.ndarray) -> np.ndarray:
     """(n, 12) FRI [R|p] rows -> (n, 4) scalar-first quaternions, sign-continuous."""
-    rot = np.asarray(frames12, dtype=float).reshape(-1, 3, 4)[:, :, :3]
-    return sign_continuous(Rotation.from_matrix(rot).as_quat())[:, [3, 0, 1, 2]]
+    rotations = frames_to_rotations_positions(frames12)[0]
+    return sign_continuous(Rotation.from_matrix(rotations).as_quat())[:, [3, 0, 1, 2]]
 
 
 def rollout_from_samples(samples: np.ndarray) -> dict[str, np.ndarray]:

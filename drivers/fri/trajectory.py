@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from drivers.fri.codec import frame_to_matrix
+from drivers.fri.codec import frame_to_matrix, frames_to_rotations_positions
 from drivers.fri.motion import DEFAULT_DAMPING, DEFAULT_HOLD_STIFFNESS
 from drivers.types import SETPOINT_DTYPE
 
@@ -62,7 +62,7 @@ def from_samples(t_s, rotations, positions_m, tcp_ft, stiffness=DEFAULT_HOLD_STI
 
 def path_length_m(points: np.ndarray) -> float:
     """Length of the TCP path (m)."""
-    pos = points["cart_pos"].reshape(-1, 3, 4)[:, :, 3]
+    pos = frames_to_rotations_positions(points["cart_pos"])[1]
     return float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum())
 
 
