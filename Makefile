@@ -15,7 +15,9 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(VENV)/bin/appliance serve
 
+# The import contracts (pyproject.toml [tool.importlinter]: the layers) first, then the suite.
 test: $(STAMP)
+	$(VENV)/bin/lint-imports --no-cache
 	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
 
 # Benchmarks print `BENCH <name> <value> <unit>` lines; not part of `make test`.

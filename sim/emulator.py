@@ -42,7 +42,7 @@ import numpy as np
 
 from drivers.fri.codec import FriState
 from drivers.fri.udp import STAMP_ANCILLARY_BYTES, enable_kernel_timestamps, kernel_stamp_s, parse_host_port
-from drivers.lifecycle import end_with_parent, single_threaded_children
+from runtime.lifecycle import end_with_parent, single_threaded_children
 from sim.demonstrator import EmulatedHand
 from sim.control import DEFAULT_CONTROL_PORT, LOOPBACK, ControlRequestError, ControlServer, EmulatorControlError
 from sim.faults import FaultConfig, FaultConfigError, FaultyPath
@@ -75,7 +75,7 @@ class EmulatorConfig:
     control_port: int | None = DEFAULT_CONTROL_PORT  # None: no control channel; 0: any free
     ft_port: int | None = 0  # emulated ATI NETCANOEM behind socketcand on 127.0.0.1; None: no sensor
     ft_seed: int = 0  # the emulated sensor's noise
-    ft_calibration: str = "SI-580-20"  # the emulated Mini45's calibration (drivers.ati.sensor.MINI45_CALIBRATIONS)
+    ft_calibration: str = "SI-580-20"  # the emulated Mini45's calibration (drivers.ati.mini45.MINI45_CALIBRATIONS)
     duration_s: float | None = None
     spin_s: float = 0.0003  # spin this long before each tick (select() oversleeps)
     msr_faults: FaultConfig = field(default_factory=FaultConfig)
@@ -180,7 +180,7 @@ def _start_ft_device(config: EmulatorConfig, wrench_source):
     from sim.ati_device import EmulatedNetCanOem
     from sim.socketcand_server import SocketcandServer
 
-    from drivers.ati.sensor import MINI45_CALIBRATIONS
+    from drivers.ati.mini45 import MINI45_CALIBRATIONS
 
     device = EmulatedNetCanOem(None, wrench_source, seed=config.ft_seed,
                                rated_range=MINI45_CALIBRATIONS[config.ft_calibration])

@@ -19,8 +19,9 @@ from drivers.ati import netcanoem_codec
 from drivers.ati.bus import SOCKETCAND_DEFAULT_PORT
 from drivers.ati.connect import PROTOCOLS, FtConnection, open_sensor
 from drivers.ati.errors import FtConfigError, FtError, FtTimeoutError
+from drivers.ati.mini45 import DEFAULT_CALIBRATION, MINI45_CALIBRATIONS
 from drivers.ati.rdt_codec import RDT_PORT
-from drivers.ati.sensor import DEFAULT_CALIBRATION, MINI45_CALIBRATIONS, DeviceInfo, FtSample, FtSensor
+from drivers.ati.sensor import DeviceInfo, FtSample, FtSensor
 EXIT_OK, EXIT_ERROR, EXIT_NO_ANSWER, EXIT_USAGE = 0, 1, 2, 2
 
 

@@ -59,7 +59,8 @@ stroke runs as a batch task in appliance/trials/simulated_planing.py.
 from .base import BatchProgress, Incident, ProgressCallback, RolloutExecutor, WorkerExecutor
 from .batches import (pi2_costs, run_batch_update, run_cma_generation, run_domain_randomisation,
                       run_grid)
-from .choose import BACKENDS, free_cores, make_executor, usable_cores
+from .choose import BACKENDS, make_executor
+from .cores import free_cores, usable_cores
 from .errors import ExecutorError, RolloutFailed, RolloutLost
 from .inprocess import InProcessExecutor
 from .spec import RolloutRequest, RolloutResult, TaskSpec, requests_for, rollout_seeds

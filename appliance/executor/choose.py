@@ -7,32 +7,12 @@ load average (rounded down), at least one.
 """
 from __future__ import annotations
 
-import math
-import os
-
 from .base import DEFAULT_ROLLOUT_TIMEOUT_S, RolloutExecutor
+from .cores import free_cores, usable_cores
 from .errors import ExecutorError
 from .inprocess import InProcessExecutor
 
 BACKENDS = ("auto", "in-process", "processes", "ray")
-
-
-def usable_cores() -> int:
-    """Cores this process may run on (its CPU affinity)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
-
-
-def free_cores() -> int:
-    """Usable cores not busy now by the 1-minute load average; at least 1."""
-    cores = usable_cores()
-    try:
-        load = os.getloadavg()[0]
-    except OSError:
-        return cores
-    return max(1, min(cores, cores - math.floor(load)))
 
 
 def make_executor(settings=None, workers: int | None = None, ray_address: str | None = None,

@@ -6,7 +6,7 @@ ran. Here each worker is a ``multiprocessing`` spawn process with its own pipe,
 so the parent knows which rollout each one has, kills just the one that hangs
 and reruns just the rollout that was lost.
 
-Each worker starts with one BLAS/OpenMP thread (drivers.lifecycle: two
+Each worker starts with one BLAS/OpenMP thread (runtime.lifecycle: two
 workers on two cores must not each spin a thread pool), ignores SIGINT (a
 terminal's Ctrl-C reaches the whole process group; the parent ends its
 workers in order), ends when the parent dies (PR_SET_PDEATHSIG), and keeps
@@ -22,9 +22,10 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
-from drivers.lifecycle import end_with_parent, single_threaded_children
+from runtime.lifecycle import end_with_parent, single_threaded_children
 
 from .base import DEFAULT_ROLLOUT_TIMEOUT_S, WorkerEvent, WorkerExecutor
+from .cores import usable_cores
 from .spec import RolloutRequest, TaskCache, run_request
 
 KILL_WAIT_S = 2.0
@@ -84,8 +85,6 @@ class ProcessExecutor(WorkerExecutor):
     backend = "processes"
 
     def __init__(self, workers: int | None = None, rollout_timeout_s: float = DEFAULT_ROLLOUT_TIMEOUT_S) -> None:
-        from .choose import usable_cores
-
         super().__init__(usable_cores() if workers is None else workers, rollout_timeout_s)
         self._context = multiprocessing.get_context("spawn")
 

@@ -13,12 +13,22 @@ import time
 import can
 import numpy as np
 
-from drivers.ati.errors import FtLinkError, FtTimeoutError
+from drivers.ati.errors import FtConfigError, FtLinkError, FtProtocolError, FtTimeoutError
 from drivers.ati.sensor import RAW_INT16_SATURATION, FtSensor, RequestTracker
 
 # Upper bound of frames handled per _ingest call, so a flooded bus cannot
 # stretch one 1 ms cycle without limit.
 MAX_FRAMES_PER_INGEST = 256
+
+
+def checked_base_id(check_base_id, base_id: int) -> int:
+    """``base_id`` if the protocol codec's ``check_base_id`` accepts it; a bad id is
+    a configuration mistake (FtConfigError), not a protocol fault."""
+    try:
+        check_base_id(base_id)
+    except FtProtocolError as exc:
+        raise FtConfigError(str(exc)) from None
+    return base_id
 
 
 class TwoFrameCanSensor(FtSensor):

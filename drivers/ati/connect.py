@@ -9,12 +9,13 @@ from dataclasses import dataclass
 
 from drivers.ati.bus import SOCKETCAND_DEFAULT_PORT, open_can_bus
 from drivers.ati.errors import FtConfigError, FtError
+from drivers.ati.mini45 import DEFAULT_CALIBRATION, MINI45_CALIBRATIONS
 from drivers.ati.netcanoem import NetCanOemSensor
 from drivers.ati.netft_can import NetFtCanSensor
 from drivers.ati.netft_can_codec import NetFtCanLayout
 from drivers.ati.rdt import RdtSensor
 from drivers.ati.rdt_codec import RDT_PORT
-from drivers.ati.sensor import DEFAULT_CALIBRATION, MINI45_CALIBRATIONS, FtSensor
+from drivers.ati.sensor import FtSensor
 
 PROTOCOLS = ("netcanoem", "netft-can", "rdt")
 

@@ -6,8 +6,8 @@ import can
 import numpy as np
 
 from drivers.ati import netcanoem_codec as codec
-from drivers.ati.can_poller import TwoFrameCanSensor
-from drivers.ati.errors import FtConfigError, FtProtocolError
+from drivers.ati.can_poller import TwoFrameCanSensor, checked_base_id
+from drivers.ati.errors import FtProtocolError
 from drivers.ati.sensor import RAW_INT16_SATURATION, DeviceInfo, WrenchScaler
 
 
@@ -38,11 +38,7 @@ class NetCanOemSensor(TwoFrameCanSensor):
         rated_range: np.ndarray | None = None,
         active_calibration: int | None = None,
     ) -> None:
-        try:
-            codec.check_base_id(base_id)
-        except FtProtocolError as exc:
-            raise FtConfigError(str(exc)) from None
-        self.base_id = base_id
+        self.base_id = checked_base_id(codec.check_base_id, base_id)
         self._connect_timeout_s = connect_timeout_s
         self._active_calibration = active_calibration
         super().__init__(

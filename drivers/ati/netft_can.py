@@ -6,8 +6,7 @@ import can
 import numpy as np
 
 from drivers.ati import netft_can_codec as codec
-from drivers.ati.can_poller import TwoFrameCanSensor
-from drivers.ati.errors import FtConfigError, FtProtocolError
+from drivers.ati.can_poller import TwoFrameCanSensor, checked_base_id
 from drivers.ati.sensor import RAW_INT16_SATURATION, DeviceInfo, WrenchScaler
 
 
@@ -33,11 +32,7 @@ class NetFtCanSensor(TwoFrameCanSensor):
         raw_saturation: float = RAW_INT16_SATURATION,
         rated_range: np.ndarray | None = None,
     ) -> None:
-        try:
-            codec.check_base_id(base_id)
-        except FtProtocolError as exc:
-            raise FtConfigError(str(exc)) from None
-        self.base_id = base_id
+        self.base_id = checked_base_id(codec.check_base_id, base_id)
         self.layout = layout
         self._connect_timeout_s = connect_timeout_s
         super().__init__(

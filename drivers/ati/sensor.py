@@ -23,13 +23,6 @@ import numpy as np
 
 from drivers.ati.errors import FtError, FtTimeoutError
 
-# Rated ranges of the Mini45's calibrations (HARDWARE.md 3): Fx, Fy, Fz N, Tx, Ty, Tz Nm.
-MINI45_SI_145_5_RANGE = np.array([145.0, 145.0, 290.0, 5.0, 5.0, 5.0])
-MINI45_SI_580_20_RANGE = np.array([580.0, 580.0, 1160.0, 20.0, 20.0, 20.0])
-MINI45_CALIBRATIONS = {"SI-145-5": MINI45_SI_145_5_RANGE, "SI-580-20": MINI45_SI_580_20_RANGE}
-# A plane's cutting force (~100 N along the grain, HARDWARE.md 3) acts some
-# 8 cm below the sensing origin: ~8 Nm, beyond SI-145-5's 5 Nm.
-DEFAULT_CALIBRATION = "SI-580-20"
 # Raw int16 values at or beyond this magnitude count as saturated.
 RAW_INT16_SATURATION = 32000
 

@@ -38,9 +38,9 @@ from drivers.ati.errors import FtError
 from drivers.fri.link import CONTROL_RESULT_TEXT, ControlResult, FriLink, LinkConfig, LinkError, TrajectoryState
 from drivers.fri.safety import SafetyLimits, check_trajectory
 from drivers.fri.stats import STATS_DTYPE, summarize
-from drivers.lifecycle import end_with_parent, single_threaded_children
 from drivers.ring import RingReader, ShmRing
 from drivers.types import CYCLE_SAMPLE_DTYPE, SETPOINT_DTYPE, LinkMode
+from runtime.lifecycle import end_with_parent, single_threaded_children
 
 
 class ControlOp(enum.IntEnum):

@@ -8,8 +8,8 @@ import pytest
 
 from drivers.ati import netcanoem_codec as c
 from drivers.ati.errors import FtConfigError, FtError, FtTimeoutError
+from drivers.ati.mini45 import MINI45_SI_145_5_RANGE
 from drivers.ati.netcanoem import NetCanOemSensor
-from drivers.ati.sensor import MINI45_SI_145_5_RANGE
 from sim.ati_device import MINI45_NOISE_STD, EmulatedNetCanOem
 
 LOAD = np.array([12.0, -7.5, 40.0, 0.3, -0.25, 0.08])
