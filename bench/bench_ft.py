@@ -1,6 +1,6 @@
 """Benchmark: polling the emulated ATI NETCANOEM board at 1 kHz across processes.
 
-Starts `python -m sim.ati_device` (socketcand on 127.0.0.1) in a subprocess and
+Starts `python -m sim.ati_device_cli` (socketcand on 127.0.0.1) in a subprocess and
 polls it from this process through python-can's socketcand interface, one
 request per 1 ms cycle, waiting for the reply at most until the cycle ends
 (so the reply latency is measured, not quantised to the cycle). Then a short
@@ -27,7 +27,7 @@ from drivers.ati.netcanoem import NetCanOemSensor  # noqa: E402
 
 
 def start_emulator() -> tuple[subprocess.Popen, int]:
-    proc = subprocess.Popen([sys.executable, "-m", "sim.ati_device", "--port", "0"], cwd=REPO,
+    proc = subprocess.Popen([sys.executable, "-m", "sim.ati_device_cli", "--port", "0"], cwd=REPO,
                             stdout=subprocess.PIPE, text=True)
     line = proc.stdout.readline()
     if not line.startswith("READY socketcand"):

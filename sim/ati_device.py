@@ -1,30 +1,22 @@
 """Emulated ATI NETCANOEM board (a Mini45: SI-145-5 range by default, sim/emulator.py sets SI-580-20) on a CAN bus.
 
-The device turns a true wrench (N, Nm, sensor frame; from ``wrench_source``,
-e.g. the MuJoCo force/torque sensor) into raw strain-gauge counts:
+The device turns what the transducer measures (sim/ft_transducer.py: the true
+wrench plus offset, thermal drift and noise, N and Nm in the sensor frame)
+into raw strain-gauge counts:
 
-    measured = true + offset + drift_per_kelvin * (T - T_ref) + noise
-    gauges   = clip(round(G @ (measured * counts_per_unit)), int16)
+    gauges = clip(round(G @ (measured * counts_per_unit)), int16)
 
 with G = inverse of (calibration matrix / counts per unit), so the host's
 ``M @ gauges / counts_per_unit`` recovers the measured wrench. G is scaled so
 that a single axis at the rated range drives its largest gauge to 80 % of
 full scale: gauges saturate a little beyond the rated range (~1.25x).
 
-Noise (1 sigma, per reading, HARDWARE.md 3): 0.02 N Fx/Fy, 0.05 N Fz,
-0.5 mNm torques. Temperature: a warm-up of 2 K with a 10 min time constant
-from 25 degC unless set; drift coefficients give 0.1-0.4 N per 10 min.
-
-Run ``python -m sim.ati_device --port P`` to serve an emulated board with a
-constant wrench over socketcand on 127.0.0.1 (and optionally RDT over UDP).
+``python -m sim.ati_device_cli`` serves one over socketcand on 127.0.0.1.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import signal
-import sys
 import threading
 import time
 from typing import Callable, Sequence
@@ -33,19 +25,15 @@ import can
 import numpy as np
 
 from drivers.ati import netcanoem_codec as codec
+from drivers.ati.mini45 import MINI45_SI_145_5_RANGE
+from sim.ft_transducer import DEFAULT_DRIFT_PER_KELVIN, DEFAULT_OFFSET, MINI45_NOISE_STD, MeasuredWrench, WrenchSource
 
-WrenchSource = Callable[[], np.ndarray]
-
-MINI45_RATED_RANGE = np.array([145.0, 145.0, 290.0, 5.0, 5.0, 5.0])  # N, N, N, Nm, Nm, Nm
-MINI45_NOISE_STD = np.array([0.02, 0.02, 0.05, 0.0005, 0.0005, 0.0005])  # N, Nm (1 sigma)
-DEFAULT_OFFSET = np.array([2.4, -1.7, 5.2, 0.031, -0.022, 0.014])  # zero offset, N / Nm
-DEFAULT_DRIFT_PER_KELVIN = np.array([0.15, -0.12, 0.30, 0.002, 0.0015, -0.001])  # N/K, Nm/K
 GAUGE_FULL_SCALE_FRACTION = 0.8
 INT16_MIN, INT16_MAX = -32768, 32767
 TEMPERATURE_LIMITS_C = (5.0, 60.0)  # outside: temperature status bits
 
 
-def mini45_gauge_response(rated_range: np.ndarray = MINI45_RATED_RANGE, seed: int = 145) -> np.ndarray:
+def mini45_gauge_response(rated_range: np.ndarray = MINI45_SI_145_5_RANGE, seed: int = 145) -> np.ndarray:
     """G (6x6): gauge counts per unit wrench [N, Nm] of a three-beam transducer.
 
     Beams at 90, 210 and 330 degrees, 15 mm from the centre; gauge 2k reads
@@ -69,53 +57,6 @@ def calibration_from_response(gauge_response: np.ndarray, counts_per_force: int,
     """The board's calibration matrix M (float32 values): counts = M @ gauges."""
     counts = np.array([counts_per_force] * 3 + [counts_per_torque] * 3, dtype=float)
     return (counts[:, None] * np.linalg.inv(gauge_response)).astype(np.float32).astype(float)
-
-
-class MeasuredWrench:
-    """What the transducer feels: true wrench + zero offset + thermal drift + noise (N, Nm).
-
-    ``temperature_c`` None follows the warm-up model
-    T = T_ref + warmup_kelvin * (1 - exp(-t / warmup_time_constant_s));
-    set a number to hold the temperature.
-    """
-
-    def __init__(
-        self,
-        wrench_source: WrenchSource,
-        *,
-        noise_std: Sequence[float] = MINI45_NOISE_STD,
-        offset: Sequence[float] = DEFAULT_OFFSET,
-        drift_per_kelvin: Sequence[float] = DEFAULT_DRIFT_PER_KELVIN,
-        reference_temperature_c: float = 25.0,
-        warmup_kelvin: float = 2.0,
-        warmup_time_constant_s: float = 600.0,
-        seed: int = 0,
-        clock: Callable[[], float] = time.monotonic,
-    ) -> None:
-        self.wrench_source = wrench_source
-        self.noise_std = np.asarray(noise_std, dtype=float)
-        self.offset = np.asarray(offset, dtype=float)
-        self.drift_per_kelvin = np.asarray(drift_per_kelvin, dtype=float)
-        self.reference_temperature_c = reference_temperature_c
-        self.warmup_kelvin = warmup_kelvin
-        self.warmup_time_constant_s = warmup_time_constant_s
-        self.temperature_c: float | None = None
-        self._rng = np.random.default_rng(seed)
-        self._clock = clock
-        self._t0 = clock()
-
-    def current_temperature_c(self) -> float:
-        if self.temperature_c is not None:
-            return self.temperature_c
-        elapsed = self._clock() - self._t0
-        return self.reference_temperature_c + self.warmup_kelvin * (1.0 - math.exp(-elapsed / self.warmup_time_constant_s))
-
-    def sample(self) -> np.ndarray:
-        """One reading (6,) N / Nm in the sensor frame."""
-        measured = np.asarray(self.wrench_source(), dtype=float) + self.offset
-        measured += self.drift_per_kelvin * (self.current_temperature_c() - self.reference_temperature_c)
-        measured += self.noise_std * self._rng.standard_normal(6)
-        return measured
 
 
 class EmulatedNetCanOem:
@@ -151,7 +92,7 @@ class EmulatedNetCanOem:
         drift_per_kelvin: Sequence[float] = DEFAULT_DRIFT_PER_KELVIN,
         seed: int = 0,
         clock: Callable[[], float] = time.monotonic,
-        rated_range: Sequence[float] = MINI45_RATED_RANGE,
+        rated_range: Sequence[float] = MINI45_SI_145_5_RANGE,
     ) -> None:
         """rated_range (6,) N/Nm: the calibration's range (gauges saturate ~1.25x beyond);
         noise_std (6,) N/Nm 1 sigma; offset (6,) N/Nm zero offset;
@@ -296,64 +237,3 @@ class EmulatedNetCanOem:
                         self.bus.send(reply)
             except can.CanError:
                 self.ignored_frames += 1
-
-
-def constant_wrench(wrench: Sequence[float]) -> WrenchSource:
-    value = np.asarray(wrench, dtype=float)
-    if value.shape != (6,):
-        raise ValueError(f"a wrench has 6 components [fx fy fz tx ty tz], got {value.shape}")
-    return lambda: value
-
-
-def _parse_args(argv: list[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="python -m sim.ati_device",
-                                     description="Serve an emulated ATI NETCANOEM board over socketcand on 127.0.0.1.")
-    parser.add_argument("--host", default="127.0.0.1", help="loopback address to listen on")
-    parser.add_argument("--port", type=int, default=29536, help="socketcand TCP port (0 = any free port)")
-    parser.add_argument("--channel", default="can0", help="CAN channel name the clients open")
-    parser.add_argument("--base-id", type=lambda s: int(s, 0), default=0x20)
-    parser.add_argument("--wrench", type=float, nargs=6, default=[1.5, -2.0, 10.0, 0.05, -0.02, 0.01],
-                        metavar=("FX", "FY", "FZ", "TX", "TY", "TZ"), help="true wrench, N and Nm, sensor frame")
-    parser.add_argument("--no-offset", action="store_true", help="zero offset and no temperature drift")
-    parser.add_argument("--noise-scale", type=float, default=1.0, help="multiplies the Mini45 noise")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--rdt-port", type=int, default=None, help="also serve Net F/T RDT on this UDP port (0 = free)")
-    parser.add_argument("--rdt-rate-hz", type=float, default=1000.0)
-    parser.add_argument("--rdt-records-per-datagram", type=int, default=4, help="buffered mode")
-    return parser.parse_args(argv)
-
-
-def main(argv: list[str] | None = None) -> int:
-    from sim.rdt_server import EmulatedNetFtRdt
-    from sim.socketcand_server import SocketcandServer, SocketcandServerError
-
-    args = _parse_args(argv)
-    source = constant_wrench(args.wrench)
-    extras = {"offset": np.zeros(6), "drift_per_kelvin": np.zeros(6)} if args.no_offset else {}
-    device = EmulatedNetCanOem(None, source, base_id=args.base_id, seed=args.seed,
-                               noise_std=MINI45_NOISE_STD * args.noise_scale, **extras)
-    try:
-        server = SocketcandServer(device.handle, host=args.host, port=args.port, channel=args.channel).start()
-    except (SocketcandServerError, OSError) as exc:
-        print(f"error: cannot serve socketcand on {args.host}:{args.port}: {exc}", file=sys.stderr)
-        return 2
-    print(f"READY socketcand {server.host}:{server.port} channel {args.channel}", flush=True)
-    rdt = None
-    if args.rdt_port is not None:
-        rdt = EmulatedNetFtRdt(source, host=args.host, port=args.rdt_port, rate_hz=args.rdt_rate_hz,
-                               records_per_datagram=args.rdt_records_per_datagram, seed=args.seed,
-                               noise_std=MINI45_NOISE_STD * args.noise_scale, **extras).start()
-        print(f"READY rdt {rdt.host}:{rdt.port}", flush=True)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    while not stop.wait(0.5):
-        pass
-    server.stop()
-    if rdt is not None:
-        rdt.stop()
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

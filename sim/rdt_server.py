@@ -22,8 +22,8 @@ import numpy as np
 
 from drivers.ati import rdt_codec as codec
 from drivers.ati.errors import FtProtocolError
-from sim.ati_device import (DEFAULT_DRIFT_PER_KELVIN, DEFAULT_OFFSET, MINI45_NOISE_STD, MINI45_RATED_RANGE,
-                            MeasuredWrench, WrenchSource)
+from drivers.ati.mini45 import MINI45_SI_145_5_RANGE
+from sim.ft_transducer import DEFAULT_DRIFT_PER_KELVIN, DEFAULT_OFFSET, MINI45_NOISE_STD, MeasuredWrench, WrenchSource
 from sim.socketcand_server import check_loopback
 
 SATURATION_FACTOR = 1.25
@@ -43,7 +43,7 @@ class EmulatedNetFtRdt:
         records_per_datagram: int = 4,
         counts_per_force: float = 1_000_000.0,
         counts_per_torque: float = 1_000_000.0,
-        rated_range: Sequence[float] = MINI45_RATED_RANGE,
+        rated_range: Sequence[float] = MINI45_SI_145_5_RANGE,
         noise_std: Sequence[float] = MINI45_NOISE_STD,
         offset: Sequence[float] = DEFAULT_OFFSET,
         drift_per_kelvin: Sequence[float] = DEFAULT_DRIFT_PER_KELVIN,

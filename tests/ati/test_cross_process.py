@@ -1,4 +1,4 @@
-"""End to end across processes: `python -m sim.ati_device` in a subprocess, read
+"""End to end across processes: `python -m sim.ati_device_cli` in a subprocess, read
 over python-can's socketcand interface (TCP loopback) and over RDT (UDP loopback)."""
 
 import json
@@ -14,7 +14,7 @@ import pytest
 from drivers.ati.bus import open_can_bus
 from drivers.ati.netcanoem import NetCanOemSensor
 from drivers.ati.rdt import RdtSensor
-from sim.ati_device import MINI45_NOISE_STD
+from sim.ft_transducer import MINI45_NOISE_STD
 
 REPO = Path(__file__).resolve().parents[2]
 TRUTH = np.array([4.5, -3.25, 18.0, 0.12, -0.07, 0.02])
@@ -28,7 +28,7 @@ def _mean_tolerance(n):
 
 @pytest.fixture(scope="module")
 def emulator():
-    command = [sys.executable, "-m", "sim.ati_device", "--port", "0", "--rdt-port", "0", "--no-offset",
+    command = [sys.executable, "-m", "sim.ati_device_cli", "--port", "0", "--rdt-port", "0", "--no-offset",
                "--wrench", *map(str, TRUTH)]
     proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     ports = {}

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from drivers.ati import netcanoem_codec as c
-from sim.ati_device import (INT16_MAX, MINI45_RATED_RANGE, EmulatedNetCanOem, calibration_from_response,
-                            constant_wrench, mini45_gauge_response)
+from drivers.ati.mini45 import MINI45_SI_145_5_RANGE
+from sim.ati_device import INT16_MAX, EmulatedNetCanOem, calibration_from_response, mini45_gauge_response
+from sim.ft_transducer import constant_wrench
 
 TRUE_WRENCH = np.array([3.0, -4.0, 20.0, 0.1, -0.2, 0.05])
 
@@ -103,7 +104,7 @@ def test_gauges_saturate_just_beyond_the_rated_range():
     response = mini45_gauge_response()
     for axis in range(6):
         at_rated = np.zeros(6)
-        at_rated[axis] = MINI45_RATED_RANGE[axis]
+        at_rated[axis] = MINI45_SI_145_5_RANGE[axis]
         assert np.abs(response @ at_rated).max() == pytest.approx(0.8 * INT16_MAX)
         d = quiet_device(wrench=1.5 * at_rated)
         assert max(abs(g) for g in d.gauges()) >= INT16_MAX

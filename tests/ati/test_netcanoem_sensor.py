@@ -10,7 +10,8 @@ from drivers.ati import netcanoem_codec as c
 from drivers.ati.errors import FtConfigError, FtError, FtTimeoutError
 from drivers.ati.mini45 import MINI45_SI_145_5_RANGE
 from drivers.ati.netcanoem import NetCanOemSensor
-from sim.ati_device import MINI45_NOISE_STD, EmulatedNetCanOem
+from sim.ati_device import EmulatedNetCanOem
+from sim.ft_transducer import MINI45_NOISE_STD
 
 LOAD = np.array([12.0, -7.5, 40.0, 0.3, -0.25, 0.08])
 OFFSET = np.array([2.4, -1.7, 5.2, 0.031, -0.022, 0.014])

@@ -10,7 +10,7 @@ import pytest
 from drivers.ati import rdt_codec as c
 from drivers.ati.errors import FtTimeoutError
 from drivers.ati.rdt import RdtSensor
-from sim.ati_device import MINI45_NOISE_STD, constant_wrench
+from sim.ft_transducer import MINI45_NOISE_STD, constant_wrench
 from sim.rdt_server import EmulatedNetFtRdt
 
 LOAD = np.array([5.0, -3.0, 25.0, 0.2, -0.1, 0.03])

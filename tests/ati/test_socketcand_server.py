@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from drivers.ati.netcanoem import NetCanOemSensor
-from sim.ati_device import EmulatedNetCanOem, constant_wrench
+from sim.ati_device import EmulatedNetCanOem
+from sim.ft_transducer import constant_wrench
 from sim.socketcand_server import SocketcandServer, SocketcandServerError, encode_frame, parse_send
 
 FRAME = re.compile(rb"< frame ([0-9A-F]+) (\d+)\.(\d{6}) ([0-9A-F]*) >")

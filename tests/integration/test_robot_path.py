@@ -15,7 +15,7 @@ from drivers.fri.link import TrajectoryState
 from drivers.fri.safety import SafetyLimits
 from drivers.fri.trajectory import point_to_point
 from drivers.types import LinkMode
-from sim.ati_device import DEFAULT_OFFSET, MINI45_NOISE_STD
+from sim.ft_transducer import DEFAULT_OFFSET, MINI45_NOISE_STD
 from tests.support.robot_rig import POS, SampleLog
 
 BOARD_TOP_Z_M = 0.03  # sim/models/scene_planing.xml: board top on the table at z = 0
