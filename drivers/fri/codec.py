@@ -15,6 +15,7 @@ ordered [x, y, z, A(Rz), B(Ry), C(Rx)]; damping is normalised (0.7 typical).
 from __future__ import annotations
 
 import enum
+import struct
 
 import numpy as np
 
@@ -156,6 +157,39 @@ assert MSR_DTYPE.itemsize == MSR_SIZE and CMD_DTYPE.itemsize == CMD_SIZE
 #: struct formats from HARDWARE.md, kept for cross-checking the dtypes.
 MSR_STRUCT_FORMAT = "<4H 16f16iHH fHHfff ffffI 4H7f 7f12f7f7f12f12f7f7f6f42f49f7f"
 CMD_STRUCT_FORMAT = "<4H 16f16iHH I7f12f7f6f7f7f6f6f"
+
+
+def field_struct(dtype: np.dtype, *names: str) -> tuple[struct.Struct, int]:
+    """A struct.Struct for the consecutive scalar fields ``names`` of ``dtype``, and its byte offset.
+
+    For the 1 kHz path: ``unpack_from(buf, offset)`` of a few scalars costs less
+    than numpy field access, and the offsets come from the one layout above.
+    """
+    fields = dtype.fields
+    offset = fields[names[0]][1]
+    codes, at = [], offset
+    for name in names:
+        sub, field_offset = fields[name][:2]
+        if field_offset != at or sub.shape != () or sub.byteorder not in "<|=":
+            raise ValueError(f"FRI field {name!r} is not a little-endian scalar at byte {at}")
+        codes.append(sub.char)
+        at += sub.itemsize
+    return struct.Struct("<" + "".join(codes)), offset
+
+
+def field_slots(dtype: np.dtype, name: str) -> slice:
+    """The 4-byte slots (byte offset / 4) field ``name`` of ``dtype`` occupies."""
+    sub, offset = dtype.fields[name][:2]
+    return slice(offset // 4, (offset + sub.itemsize) // 4)
+
+
+def float32_slots(dtype: np.dtype) -> np.ndarray:
+    """Which 4-byte slots of ``dtype`` (byte offset / 4) hold float32 values (bool, one per slot)."""
+    slots = np.zeros(dtype.itemsize // 4, bool)
+    for sub, offset in (spec[:2] for spec in dtype.fields.values()):
+        if sub.base == np.dtype("<f4"):
+            slots[offset // 4 : offset // 4 + int(np.prod(sub.shape, dtype=int))] = True
+    return slots
 
 
 class FriDecodeError(ValueError):

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import enum
 import socket
-import struct
 import time
 from dataclasses import dataclass, field
 
@@ -65,14 +64,14 @@ from drivers.fri.setpoint import ContinuousSetpoint
 from drivers.fri.stats import Counter, LinkStats
 from drivers.fri.udp import STAMP_ANCILLARY_BYTES, enable_kernel_timestamps, kernel_stamp_s
 from drivers.ring import ShmRing
-from drivers.types import CYCLE_SAMPLE_DTYPE, LinkMode, SafetyFlag
+from drivers.types import LinkMode, SafetyFlag
 
-_HEADER = struct.Struct("<4H")
-_SEQ_PAIR = struct.Struct("<HH")
-_STATE_QUALITY = struct.Struct("<HH")  # @144
-_POWER_CONTROL = struct.Struct("<HH")  # @180
-_KRC_TIME = struct.Struct("<f")  # @140
-_SAMPLE_TIME = struct.Struct("<f")  # desiredMsrSampleTime @148
+_HEADER, _HEADER_AT = codec.field_struct(MSR_DTYPE, "send_seq", "refl_seq", "packet_size", "datagram_id")
+_SEQ_PAIR, _SEQ_PAIR_AT = codec.field_struct(CMD_DTYPE, "send_seq", "refl_seq")
+_STATE_QUALITY, _STATE_QUALITY_AT = codec.field_struct(MSR_DTYPE, "state", "quality")
+_POWER_CONTROL, _POWER_CONTROL_AT = codec.field_struct(MSR_DTYPE, "power", "control")
+_KRC_TIME, _KRC_TIME_AT = codec.field_struct(MSR_DTYPE, "timestamp")
+_SAMPLE_TIME, _SAMPLE_TIME_AT = codec.field_struct(MSR_DTYPE, "desired_msr_sample_time")
 _RX_BYTES = 4096  # larger datagrams arrive truncated and are dropped as wrong-size
 _CART_IMP_FLAGS = int(FLAGS_FOR_CONTROL[ControlMode.CART_IMP])
 _FLAGS_BY_CONTROL = [int(FLAGS_FOR_CONTROL.get(c, 0)) for c in ControlMode]
@@ -365,7 +364,7 @@ class FriLink:
             self.stats.count(Counter.MALFORMED_SIZE)
             self.check_link_loss(now_mono)
             return False
-        krc_seq, _refl, size, datagram_id = _HEADER.unpack_from(self._rx)
+        krc_seq, _refl, size, datagram_id = _HEADER.unpack_from(self._rx, _HEADER_AT)
         if datagram_id != codec.MSR_DATAGRAM_ID or size != codec.MSR_SIZE:
             self.stats.count(Counter.MALFORMED_ID)
             self.check_link_loss(now_mono)
@@ -426,9 +425,9 @@ class FriLink:
         cycles = self._check.gap
         if cycles > 1:
             self.stats.count(Counter.LOST_MEASUREMENTS, cycles - 1)
-        self._krc_clock_s += cycles * _SAMPLE_TIME.unpack_from(rx, 148)[0]  # plausible: 1..100 ms
-        state, quality = _STATE_QUALITY.unpack_from(rx, 144)
-        power, control = _POWER_CONTROL.unpack_from(rx, 180)
+        self._krc_clock_s += cycles * _SAMPLE_TIME.unpack_from(rx, _SAMPLE_TIME_AT)[0]  # plausible: 1..100 ms
+        state, quality = _STATE_QUALITY.unpack_from(rx, _STATE_QUALITY_AT)
+        power, control = _POWER_CONTROL.unpack_from(rx, _POWER_CONTROL_AT)
         self.fri_state, self.quality, self.control, self.power = state, quality, control, power
         self._last_arrival = arrival
         self._last_msr_cart[:] = self._m_msr_cart
@@ -441,7 +440,7 @@ class FriLink:
                 flags |= SafetyFlag.LINK_LOST
 
         self.send_seq = (self.send_seq + 1) & 0xFFFF
-        _SEQ_PAIR.pack_into(self._tx, 0, self.send_seq, krc_seq)
+        _SEQ_PAIR.pack_into(self._tx, _SEQ_PAIR_AT, self.send_seq, krc_seq)
 
         krc_follows = state == FriState.CMD and power != 0  # the KRC executes what we send
         commanding = krc_follows and control == ControlMode.CART_IMP
@@ -627,7 +626,7 @@ class FriLink:
         m = self._msr
         s["cycle"] = self.cycle
         s["t_host_s"] = arrival
-        s["krc_time_s"] = _KRC_TIME.unpack_from(self._rx, 140)[0]
+        s["krc_time_s"] = _KRC_TIME.unpack_from(self._rx, _KRC_TIME_AT)[0]
         s["krc_seq"] = krc_seq
         # u16 on the wire, u8 in the sample: out-of-range values saturate
         s["fri_state"] = min(self.fri_state, 255)

@@ -19,10 +19,10 @@ from __future__ import annotations
 import enum
 import math
 import operator
-import struct
 
 import numpy as np
 
+from drivers.fri import codec
 from drivers.fri.safety import LWR_CARTESIAN_SPEED_M_S, LWR_JOINT_LIMITS_RAD, LWR_JOINT_SPEED_RAD_S
 
 #: Measured motion may exceed the arm's rated speeds by this factor (the
@@ -42,11 +42,12 @@ _ANGULAR_SPEED_RAD_S = float(LWR_JOINT_SPEED_RAD_S.sum())
 #: float32 slots of the measurement (byte offset / 4) that hold floats:
 #: KRL reals; KRC timestamp; sample times and interface statistics;
 #: everything from the temperatures to the gravity torques.
-_FLOAT_RUNS = ((2, 18), (35, 36), (37, 44), (47, 229))
-_FIRST, _END = 2, 229
-_SEQ = struct.Struct("<H")  # sendSeqCount @0
-_STATE_QUALITY_TIME = struct.Struct("<HHf")  # state, quality, desiredMsrSampleTime @144
-_POWER_CONTROL = struct.Struct("<HH")  # @180
+_IS_FLOAT_SLOT = codec.float32_slots(codec.MSR_DTYPE)
+_FIRST, _END = int(np.argmax(_IS_FLOAT_SLOT)), len(_IS_FLOAT_SLOT) - int(np.argmax(_IS_FLOAT_SLOT[::-1]))
+_SEQ, _SEQ_AT = codec.field_struct(codec.MSR_DTYPE, "send_seq")
+_STATE_QUALITY_TIME, _STATE_QUALITY_TIME_AT = codec.field_struct(codec.MSR_DTYPE, "state", "quality",
+                                                                 "desired_msr_sample_time")
+_POWER_CONTROL, _POWER_CONTROL_AT = codec.field_struct(codec.MSR_DTYPE, "power", "control")
 
 
 class Implausible(enum.IntEnum):
@@ -90,8 +91,8 @@ class MeasurementCheck:
             raise ValueError("max_gap_cycles must be >= 1")
         self.max_gap_cycles = int(max_gap_cycles)
         self._f32 = np.ndarray((len(rx) // 4,), "<f4", buffer=rx)
-        self._msr_jnt = self._f32[54:61]  # msrJntPos @216
-        self._msr_cart = self._f32[61:73]  # msrCartPos @244
+        self._msr_jnt = self._f32[codec.field_slots(codec.MSR_DTYPE, "msr_jnt_pos")]
+        self._msr_cart = self._f32[codec.field_slots(codec.MSR_DTYPE, "msr_cart_pos")]
         # The float slots are copied into a scratch array whose other slots
         # stay 0 (an integer's bits may read as NaN), then summed once: one
         # NaN or infinity makes the sum non-finite. (A sum beyond 3e38 of
@@ -99,9 +100,7 @@ class MeasurementCheck:
         # ones is the cheapest sum, and raises no floating-point warnings.
         self._rx = rx
         self._floats = self._f32[_FIRST:_END]
-        self._is_float = np.zeros(_END - _FIRST, bool)
-        for a, b in _FLOAT_RUNS:
-            self._is_float[a - _FIRST:b - _FIRST] = True
+        self._is_float = _IS_FLOAT_SLOT[_FIRST:_END].copy()
         self._scratch = np.zeros(_END - _FIRST, np.float32)
         self._ones = np.ones(_END - _FIRST, np.float32)
         self._limits = [float(v) + JOINT_RANGE_MARGIN_RAD for v in LWR_JOINT_LIMITS_RAD]
@@ -126,7 +125,7 @@ class MeasurementCheck:
 
     def check(self) -> Implausible:
         rx = self._rx
-        seq = _SEQ.unpack_from(rx, 0)[0]
+        seq = _SEQ.unpack_from(rx, _SEQ_AT)[0]
         last = self._last_seq
         gap = 1
         if last >= 0:
@@ -134,8 +133,8 @@ class MeasurementCheck:
             if gap == 0 or gap > self.max_gap_cycles:
                 self.gap = gap  # 0 or > 0x8000: older than the last one
                 return Implausible.SEQUENCE
-        state, quality, sample_s = _STATE_QUALITY_TIME.unpack_from(rx, 144)
-        power, control = _POWER_CONTROL.unpack_from(rx, 180)
+        state, quality, sample_s = _STATE_QUALITY_TIME.unpack_from(rx, _STATE_QUALITY_TIME_AT)
+        power, control = _POWER_CONTROL.unpack_from(rx, _POWER_CONTROL_AT)
         if state >= _N_STATES or quality >= _N_QUALITIES or control >= _N_CONTROLS or power > _MAX_POWER:
             return Implausible.ENUM
         np.copyto(self._scratch, self._floats, where=self._is_float)

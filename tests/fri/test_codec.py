@@ -1,4 +1,5 @@
 """FRI 1.0 codec against hand-built bytes at the offsets HARDWARE.md documents."""
+import re
 import struct
 
 import numpy as np
@@ -38,6 +39,41 @@ CMD_OFFSETS = {
 def test_field_offsets_are_the_documented_ones(dtype, offsets):
     assert {name: dtype.fields[name][1] for name in dtype.names} == offsets
 
+
+
+def test_field_structs_read_at_the_documented_offsets():
+    # the link and the plausibility check read these fields at the dtype's offsets
+    for names, fmt, offset in [(("send_seq", "refl_seq", "packet_size", "datagram_id"), "<HHHH", 0),
+                               (("timestamp",), "<f", 140), (("state", "quality"), "<HH", 144),
+                               (("state", "quality", "desired_msr_sample_time"), "<HHf", 144),
+                               (("desired_msr_sample_time",), "<f", 148), (("power", "control"), "<HH", 180)]:
+        reader, at = codec.field_struct(codec.MSR_DTYPE, *names)
+        assert (reader.format, at) == (fmt, offset)
+    assert codec.field_struct(codec.CMD_DTYPE, "send_seq", "refl_seq")[1] == 0
+    buf = _golden_measurement()
+    reader, at = codec.field_struct(codec.MSR_DTYPE, "state", "quality", "desired_msr_sample_time")
+    assert reader.unpack_from(buf, at) == (2, 3, pytest.approx(0.001))
+    with pytest.raises(ValueError, match="safety_limits.*148"):
+        codec.field_struct(codec.MSR_DTYPE, "state", "quality", "safety_limits")  # not consecutive
+    with pytest.raises(ValueError, match="temperature"):
+        codec.field_struct(codec.MSR_DTYPE, "temperature")  # an array, not a scalar
+    assert codec.field_slots(codec.MSR_DTYPE, "msr_cart_pos") == slice(244 // 4, 244 // 4 + 12)
+
+
+def test_float_slots_are_the_f_fields_of_the_documented_format():
+    expected = []
+    for count, code in re.findall(r"(\d*)([HfiI])", codec.MSR_STRUCT_FORMAT):
+        expected += [code] * int(count or 1)
+    # 4-byte slots: an f, i or I fills one; two H share one
+    slots, half = [], False
+    for code in expected:
+        if code == "H":
+            if not half:
+                slots.append(False)
+            half = not half
+        else:
+            slots.append(code == "f")
+    np.testing.assert_array_equal(codec.float32_slots(codec.MSR_DTYPE), slots)
 
 def _golden_measurement() -> bytes:
     buf = bytearray(916)
