@@ -33,10 +33,10 @@ from typing import Callable
 import numpy as np
 
 from appliance.errors import UserError
+from drivers.fri.client import LinkCommandError
 from drivers.fri.codec import frame_to_matrix
 from drivers.fri.link import TrajectoryState
 from drivers.fri.motion import DEFAULT_DAMPING, DEFAULT_HOLD_STIFFNESS
-from drivers.fri.process import LinkCommandError
 from drivers.fri.safety import TrajectoryRejected
 from drivers.fri.trajectory import from_samples, point_to_point
 from drivers.types import LinkMode
@@ -86,7 +86,7 @@ class MotionEnd:
     """How a streamed motion ended: the link's final status, the watcher's reason if it stopped
     it, and the cycle samples of the motion (when watched)."""
 
-    status: object  # drivers.fri.process.LinkStatus
+    status: object  # drivers.fri.client.LinkStatus
     stopped_by: str | None
     samples: np.ndarray | None = None
 

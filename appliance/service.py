@@ -32,8 +32,9 @@ from calibration.store import latest_calibration
 from calibration.tare import retare_tool_load
 from drivers.ati.connect import FtConnection
 from drivers.fri.codec import FriQuality, FriState
+from drivers.fri.client import LinkClient, LinkCommandError
 from drivers.fri.link import LinkConfig, LinkError
-from drivers.fri.process import LinkClient, LinkCommandError, LinkProcess
+from drivers.fri.process import LinkProcess
 from drivers.fri.trajectory import path_length_m, peak_force_n
 from drivers.types import LinkMode
 from calibration.gravity_compensation import GravityCompensator

@@ -14,8 +14,9 @@ import json
 import time
 
 from appliance.errors import UserError
+from drivers.fri.client import LinkCommandError
 from drivers.fri.link import LinkConfig, LinkError
-from drivers.fri.process import LinkCommandError, LinkProcess
+from drivers.fri.process import LinkProcess
 from drivers.fri.safety import SafetyLimits
 from drivers.fri.udp import parse_bind_address
 from drivers.types import LinkMode

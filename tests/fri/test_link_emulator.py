@@ -4,8 +4,9 @@ import pytest
 
 from drivers.fri.codec import FriState
 from drivers.fri.link import ControlResult, LinkConfig, TrajectoryState
-from drivers.fri.process import ControlOp, LinkProcess
+from drivers.fri.process import LinkProcess
 from drivers.fri.safety import SafetyLimits
+from drivers.fri.shm_protocol import ControlOp
 from drivers.types import LinkMode, SafetyFlag
 from tests.support.fri_fake_krc import trajectory
 

@@ -7,9 +7,10 @@ import time
 import numpy as np
 import pytest
 
+from drivers.fri.client import LinkCommandError
 from drivers.fri.codec import FriState
 from drivers.fri.link import LinkConfig, LinkError, TrajectoryState
-from drivers.fri.process import LinkCommandError, LinkProcess
+from drivers.fri.process import LinkProcess
 from drivers.fri.safety import SafetyLimits, TrajectoryRejected
 from drivers.types import LinkMode
 from tests.support.fri_fake_krc import FakeKrc, frame, trajectory

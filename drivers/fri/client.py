@@ -1,0 +1,251 @@
+"""LinkClient: what the appliance uses to drive the link process, through shared memory.
+
+Commands go through the control ring and wait for the link's acknowledgement
+in the status block; trajectories are checked against the safety limits
+before a point is sent, then streamed through the setpoint ring (a feeder
+thread tops it up for trajectories longer than half the ring). See
+drivers/fri/shm_protocol.py for the blocks.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.fri.link import CONTROL_RESULT_TEXT, ControlResult, TrajectoryState
+from drivers.fri.safety import check_trajectory
+from drivers.fri.shm_protocol import CONTROL_DTYPE, STATUS_DTYPE, ControlOp, LinkHandle
+from drivers.fri.stats import summarize
+from drivers.ring import RingReader, ShmRing
+from drivers.types import CYCLE_SAMPLE_DTYPE, SETPOINT_DTYPE, LinkMode
+
+
+class LinkCommandError(RuntimeError):
+    """A command to the link was refused or not acknowledged."""
+
+
+@dataclass(frozen=True)
+class LinkStatus:
+    running: bool
+    pid: int
+    rt_granted: bool
+    rt_priority: int
+    cpu_affinity: tuple[int, ...]
+    port: int
+    mode: LinkMode
+    fri_state: int
+    quality: int
+    control: int
+    power: int
+    commanding: bool
+    link_lost: bool
+    trajectory_state: TrajectoryState
+    trajectory_id: int
+    trajectory_index: int
+    cycles: int
+    heartbeat_s: float
+    msr_cart_pos: np.ndarray
+    error: str
+    ft_connected: bool
+    ft_serial: str
+    ft_error: str
+    stats: dict
+    hold_reason: str = ""  # why the link last held on its own (implausible measurements) or would not start
+    controller: str = ""  # host:port of the KRC the link is locked to
+
+
+class LinkClient:
+    """What the appliance uses to drive the link. Thread-safe; one per link."""
+
+    def __init__(self, handle: LinkHandle, _rings=None):
+        self.handle = handle
+        self.limits = handle.limits
+        if _rings is None:
+            _rings = (
+                ShmRing(CYCLE_SAMPLE_DTYPE, name=handle.sample_ring),
+                ShmRing(SETPOINT_DTYPE, name=handle.setpoint_ring),
+                ShmRing(CONTROL_DTYPE, name=handle.control_ring),
+                ShmRing(STATUS_DTYPE, name=handle.status_block),
+            )
+            self._owns = True
+        else:
+            self._owns = False
+        self._samples, self._setpoints, self._control, self._status_ring = _rings
+        self._lock = threading.Lock()
+        self._seq = int(self._status_ring.records[0]["control_ack_seq"])
+        self._trajectory_id = 0
+        self._feeder = None
+        self._feeder_stop = threading.Event()
+
+    # -- commands ------------------------------------------------------------
+    def _send(self, op: ControlOp, wait_s: float = 1.0, **fields) -> ControlResult:
+        with self._lock:
+            self._seq += 1
+            rec = np.zeros((), CONTROL_DTYPE)
+            rec["seq"] = self._seq
+            rec["op"] = op
+            for name, value in fields.items():
+                rec[name] = value
+            self._control.push(rec)
+            seq = self._seq
+        status = self._status_ring.records[0]
+        deadline = time.monotonic() + wait_s
+        while wait_s > 0:
+            if int(status["control_ack_seq"]) >= seq:
+                return ControlResult(int(status["control_result"]))
+            if time.monotonic() > deadline:
+                raise LinkCommandError(f"the link did not acknowledge {op.name.lower()} within {wait_s} s")
+            time.sleep(0.0005)
+        return ControlResult.OK
+
+    def _require_ok(self, result: ControlResult, what: str) -> None:
+        if result != ControlResult.OK:
+            raise LinkCommandError(f"{what} refused: {CONTROL_RESULT_TEXT[result]}")
+
+    def set_mode(self, mode: LinkMode, timeout_s: float = 1.0) -> None:
+        """MONITOR, HOLD or TEACH; raises LinkCommandError when refused."""
+        mode = LinkMode(mode)
+        if mode == LinkMode.STOPPED:
+            self.estop(timeout_s)
+            return
+        self._stop_feeder()
+        self._require_ok(self._send(ControlOp.SET_MODE, timeout_s, mode=mode), f"set_mode({mode.name})")
+
+    def estop(self, timeout_s: float = 1.0) -> None:
+        """Latch STOPPED: the link holds the measured pose until reset()."""
+        self._stop_feeder()
+        self._require_ok(self._send(ControlOp.ESTOP, timeout_s), "estop")
+
+    def reset(self, timeout_s: float = 1.0) -> None:
+        """Leave STOPPED into HOLD around the measured pose."""
+        self._require_ok(self._send(ControlOp.RESET, timeout_s), "reset")
+
+    def reset_stats(self, timeout_s: float = 1.0) -> None:
+        """Zero the link statistics (e.g. after start-up, to measure a steady state)."""
+        self._require_ok(self._send(ControlOp.RESET_STATS, timeout_s), "reset_stats")
+
+    def execute(self, points: np.ndarray, timeout_s: float = 1.0) -> int:
+        """Check ``points`` (SETPOINT_DTYPE; t_s from 0, pose, tcp_ft,
+        stiffness, damping) against the limits, then stream them. Raises
+        TrajectoryRejected before anything is sent, LinkCommandError if the
+        link refuses. Returns the trajectory id."""
+        points = np.atleast_1d(np.asarray(points))
+        if points.dtype != SETPOINT_DTYPE:
+            raise TypeError(f"execute() needs SETPOINT_DTYPE points, got dtype {points.dtype}")
+        check_trajectory(points, self.limits, start_frame=self.status().msr_cart_pos)
+        self._stop_feeder()
+        with self._lock:
+            self._trajectory_id += 1
+            trajectory_id = self._trajectory_id
+        points = points.copy()
+        points["trajectory_id"] = trajectory_id
+        points["index"] = np.arange(len(points))
+        points["count"] = len(points)
+        ring = self._setpoints
+        cursor = ring.write_count
+        first = min(len(points), ring.capacity // 2)
+        ring.push_many(points[:first])
+        result = self._send(
+            ControlOp.START_TRAJECTORY, timeout_s, trajectory_id=trajectory_id, count=len(points), cursor=cursor
+        )
+        self._require_ok(result, "execute")
+        if first < len(points):
+            self._feeder_stop.clear()
+            self._feeder = threading.Thread(
+                target=self._feed, args=(points, first, cursor, trajectory_id), name="fri-setpoint-feeder", daemon=True
+            )
+            self._feeder.start()
+        return trajectory_id
+
+    def _feed(self, points: np.ndarray, next_index: int, start_cursor: int, trajectory_id: int) -> None:
+        """Top the setpoint ring up as the link consumes it (keeps half a ring ahead)."""
+        ring = self._setpoints
+        status = self._status_ring.records[0]
+        while next_index < len(points) and not self._feeder_stop.is_set():
+            if int(status["trajectory_id"]) == trajectory_id:
+                if int(status["trajectory_state"]) != TrajectoryState.RUNNING:
+                    return  # done, aborted or held: stop streaming
+                in_use = int(status["setpoint_cursor"])
+            else:  # the status block has not caught up with the start yet
+                in_use = start_cursor
+            room = ring.capacity // 2 - (ring.write_count - in_use)
+            if room > 0:
+                end = min(len(points), next_index + room)
+                ring.push_many(points[next_index:end])
+                next_index = end
+            self._feeder_stop.wait(0.005)
+
+    def _stop_feeder(self) -> None:
+        feeder = self._feeder
+        if feeder is not None:
+            self._feeder_stop.set()
+            if feeder is not threading.current_thread():
+                feeder.join(1.0)
+            self._feeder = None
+
+    # -- state -----------------------------------------------------------------
+    def status(self) -> LinkStatus:
+        s = self._status_ring.records[0].copy()
+        mask = int(s["cpu_affinity_mask"])
+        return LinkStatus(
+            running=bool(s["running"]),
+            pid=int(s["pid"]),
+            rt_granted=bool(s["rt_granted"]),
+            rt_priority=int(s["rt_priority"]),
+            cpu_affinity=tuple(i for i in range(64) if mask >> i & 1),
+            port=int(s["port"]),
+            mode=LinkMode(int(s["mode"])),
+            fri_state=int(s["fri_state"]),
+            quality=int(s["quality"]),
+            control=int(s["control"]),
+            power=int(s["power"]),
+            commanding=bool(s["commanding"]),
+            link_lost=bool(s["link_lost"]),
+            trajectory_state=TrajectoryState(int(s["trajectory_state"])),
+            trajectory_id=int(s["trajectory_id"]),
+            trajectory_index=int(s["trajectory_index"]),
+            cycles=int(s["cycles"]),
+            heartbeat_s=float(s["heartbeat_s"]),
+            msr_cart_pos=np.array(s["msr_cart_pos"]),
+            error=s["error"].decode(errors="replace"),
+            ft_connected=bool(s["ft_connected"]),
+            ft_serial=s["ft_serial"].decode(errors="replace"),
+            ft_error=s["ft_error"].decode(errors="replace"),
+            stats=summarize(s["stats"]),
+            hold_reason=s["hold_reason"].decode(errors="replace"),
+            controller=s["controller"].decode(errors="replace"),
+        )
+
+    def wait_until(self, predicate, timeout_s: float, what: str = "condition") -> LinkStatus:
+        """Poll status() until predicate(status) holds; LinkCommandError on timeout."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            st = self.status()
+            if predicate(st):
+                return st
+            if time.monotonic() > deadline:
+                raise LinkCommandError(f"timed out after {timeout_s} s waiting for {what} (mode {st.mode.name}, "
+                                       f"FRI state {st.fri_state}, quality {st.quality})")
+            time.sleep(0.002)
+
+    def wait_commanding(self, timeout_s: float = 5.0) -> LinkStatus:
+        return self.wait_until(lambda st: st.commanding, timeout_s, "the KRC to enter CMD")
+
+    def latest_samples(self, count: int = 1) -> np.ndarray:
+        """Copies of the newest ``count`` cycle samples (fewer at start-up)."""
+        ring = self._samples
+        count = min(count, ring.write_count, ring.capacity)
+        reader = RingReader(ring, ring.write_count - count)
+        return reader.read()
+
+    def samples(self, from_start: bool = False) -> RingReader:
+        """A reader of the per-cycle samples (each reader has its own cursor)."""
+        return self._samples.reader(from_start)
+
+    def close(self) -> None:
+        self._stop_feeder()
+        if self._owns:
+            for ring in (self._samples, self._setpoints, self._control, self._status_ring):
+                ring.close()
