@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from drivers.fri.codec import frame_to_matrix, matrix_to_frame
-from sim.arm_physics import MODELS_DIR, SCENES
+from sim.arm_scene import MODELS_DIR, SCENES
 from sim.kinematics import (
     DH_ALPHA_RAD,
     DH_D_M,
