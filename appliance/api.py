@@ -183,6 +183,15 @@ class ImprovementApi(Protocol):
     def resume_improvement(self, session_id: int) -> ImprovementSession: ...
 
 
+class BoardRegistrationApi(Protocol):
+    """What an ImprovementApi adds on a real robot, where the board is found by touching it."""
+
+    needs_board_registration: bool  # False on the emulator, which knows where the board is
+    board_frame: BoardFrame | None  # the board registered last (shown in the 3D view)
+
+    def register_board(self, board: str, progress: Progress | None = None) -> BoardFrame: ...  # moves the robot
+
+
 def supports_improvement(api) -> bool:
     """True when ``api`` offers the improvement-session methods."""
     return all(callable(getattr(api, name, None)) for name in ("start_improvement", "improvement_sessions", "resume_improvement"))
