@@ -83,7 +83,7 @@ def contact_force_along(app, samples: np.ndarray, axis: np.ndarray) -> np.ndarra
         force = np.full(len(samples), np.nan)
         valid = samples["ft_valid"] == 1
         if valid.any():
-            _, base = app.recorder.compensator.compensate(samples["ft_wrench"][valid], frames[valid][:, :, :3])
+            _, base = app.recorder.compensator.contact_wrench_batch(samples["ft_wrench"][valid], frames[valid][:, :, :3])
             force[valid] = base[:, :3] @ axis
         return force
     tcp_force = samples["est_ext_tcp_ft"][:, :3]
