@@ -68,6 +68,16 @@ class SensorConfig:
 
 
 @dataclass
+class ToolConfig:
+    """The plane's sole around the TCP, from the tool's drawing (metres, TCP frame: +y the toe).
+    Board registration places the board's edges with it. Default: a No. 4 smoothing plane
+    (240 x 60 mm sole), the TCP on the sole under the iron, 105 mm from the heel."""
+    sole_ahead_m: float = 0.135
+    sole_behind_m: float = 0.105
+    sole_half_width_m: float = 0.030
+
+
+@dataclass
 class PanelConfig:
     host: str = "127.0.0.1"
     port: int = 8080
@@ -91,6 +101,7 @@ class Config:
     limits: SafetyLimits = field(default_factory=SafetyLimits)  # [limits]: drivers/fri/safety.py
     panel: PanelConfig = field(default_factory=PanelConfig)
     scale: ScaleConfig = field(default_factory=ScaleConfig)
+    tool: ToolConfig = field(default_factory=ToolConfig)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
 
     def validate(self) -> "Config":
@@ -112,6 +123,9 @@ class Config:
         if not 0 <= self.sensor.base_id <= 0x7F:
             raise ConfigError(f"sensor.base_id must be 0..0x7F, got {self.sensor.base_id:#x}")
         self._validate_scale()
+        tool = self.tool
+        if not all(0.0 < v <= 0.5 for v in (tool.sole_ahead_m, tool.sole_behind_m, tool.sole_half_width_m)):
+            raise ConfigError("tool.sole_ahead_m, sole_behind_m and sole_half_width_m must be 0..0.5 m")
         return self
 
     def _validate_scale(self) -> None:

@@ -42,7 +42,6 @@ class PanelSession:
 
     def _lab_runner(self):
         from appliance.trials.lab_runner import LabStrokeRunner
-        from appliance.trials.weighing import ChipScale
 
         frame = self.session.board_frame()
         if frame is None:
@@ -51,8 +50,7 @@ class PanelSession:
                 raise UserError("register the board first (Register board), with the plane parked over it")
             self.session.set_board_frame(frame)
         self.app.board_frame = frame
-        if self.app.config.scale.port:
-            self.scale = ChipScale.open(self.app.config.scale)
+        self.scale = self.app.chip_scale()  # the appliance's one connection, closed when it stops
         return LabStrokeRunner(self.app, frame, self.session.board, scale=self.scale, say=self._tell)
 
     def _tell(self, message: str) -> None:
@@ -125,13 +123,10 @@ def start(app, demo_id: int | None, board: str, settings: SessionSettings | None
     if demo_id is None:
         if app.board_frame is None:
             raise UserError("choose a demonstration, or register the board to plane its typical stroke")
+        from appliance.trials.boards import board_spec
         from appliance.trials.lab_runner import demonstration_on_board
-        from sim.planing import PlaningInputError, preset
 
-        try:
-            name = preset(board).name
-        except PlaningInputError as exc:
-            raise UserError(str(exc)) from None
+        name = board_spec(board).name
         tool = app.client.status().msr_cart_pos.reshape(3, 4)[:, :3]
         demo = demonstration_on_board(app.board_frame, name, tool, seed=(settings or SessionSettings()).seed)
     else:

@@ -96,8 +96,9 @@ class MotionEnd:
 
 @dataclass(frozen=True)
 class Contact:
-    """Where a guarded move touched: the measured pose (4x4) at the first sample past the
-    threshold, that sample's force against the motion (N), and how far the move had gone (m)."""
+    """Where a guarded move touched: the measured pose (4x4) where the contact force began to
+    rise, the force against the motion at the first sample past the threshold (N), and how far
+    the move had gone to the contact (m)."""
 
     pose: np.ndarray
     force_n: float
@@ -302,8 +303,11 @@ class CheckedMotion:
         T_now = self.measured_pose()
         angle = math.radians(rotation_angle_deg(T_now[:3, :3], T_goal[:3, :3]))
         distance = float(np.linalg.norm(T_goal[:3, 3] - T_now[:3, 3]))
-        # Minimum jerk peaks at 1.875 x the mean speed.
-        duration = max(self.min_move_s, 1.875 * angle / self.speed_rad_s, 1.875 * distance / self.speed_m_s)
+        # Minimum jerk peaks at 1.875 x the mean speed and at 5.774 d / T^2 acceleration (kept
+        # within 80 % of the limit: a short move is as quick as the limits allow, not min_move_s).
+        accel = 0.8 * self.client.limits.max_acceleration_m_s2
+        duration = max(self.min_move_s, 1.875 * angle / self.speed_rad_s, 1.875 * distance / self.speed_m_s,
+                       math.sqrt(5.774 * distance / accel))
         points = point_to_point(T_now, T_goal, duration, CONTROL_PERIOD_S, self.stiffness, self.damping)
         try:
             self.app.execute(points)  # the default timeout allows for an emulator slowed by a busy host
@@ -316,13 +320,17 @@ class CheckedMotion:
 
     # --- guarded moves --------------------------------------------------------------------
     def guarded_move(self, direction: np.ndarray, travel_m: float, speed_m_s: float, threshold_n: float,
-                     force_against: Callable[[np.ndarray], np.ndarray], what: str) -> Contact:
+                     force_against: Callable[[np.ndarray], np.ndarray], what: str,
+                     onset_fraction: float = 0.3) -> Contact:
         """Move slowly along ``direction`` until the force against the motion passes ``threshold_n``.
 
         ``force_against(samples)`` gives, per cycle sample, the contact force (N) opposing the
         motion (e.g. the F/T force along the board's normal for a move down onto it). The
         move stops at the first sample past the threshold and the robot holds there; a move
         that covers ``travel_m`` without contact raises NoContact, any other end MotionAborted.
+        The contact's pose is where the force began to rise: the last sample before the
+        crossing below ``onset_fraction * threshold_n`` (the arm has pressed on since, and the
+        faster the move the farther: the onset does not depend on the speed).
         """
         T_start = self.measured_pose()
         direction = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
@@ -333,21 +341,26 @@ class CheckedMotion:
         points = straight_line(T_start, direction, travel_m, speed_m_s, stiffness=self.stiffness,
                                damping=self.damping)
         contact: dict = {}
+        forces: list[np.ndarray] = []
 
         def watch(samples: np.ndarray) -> str | None:
             force = np.asarray(force_against(samples), dtype=float)
+            forces.append(force)
             past = np.flatnonzero(force > threshold_n)
             if past.size == 0:
                 return None
-            i = int(past[0])
-            contact["pose"] = frame_matrix(samples["msr_cart_pos"][i])
-            contact["force"] = float(force[i])
+            contact["force"] = float(force[int(past[0])])
             return "contact"
 
         end = stream(self.client, points, what=what, watch=watch, connect_timeout_s=self.connect_timeout_s)
         if end.stopped_by == "contact":
-            travel = float(np.dot(contact["pose"][:3, 3] - T_start[:3, 3], direction / np.linalg.norm(direction)))
-            return Contact(contact["pose"], contact["force"], travel)
+            force = np.concatenate(forces)
+            crossing = int(np.flatnonzero(force > threshold_n)[0])
+            before = np.flatnonzero(np.isfinite(force[:crossing]) & (force[:crossing] < onset_fraction * threshold_n))
+            onset = int(before[-1]) if before.size else crossing
+            pose = frame_matrix(end.samples["msr_cart_pos"][onset])
+            travel = float(np.dot(pose[:3, 3] - T_start[:3, 3], direction))
+            return Contact(pose, contact["force"], travel)
         if end.status.mode == LinkMode.STOPPED:
             raise MotionAborted(f"{what}: the force stop latched (the measured force passed the stop limit)",
                                 end.status.trajectory_state, end.status.error)

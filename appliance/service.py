@@ -92,6 +92,8 @@ class Appliance:
         self.ft_bias = np.zeros(6)  # host tare, sensor frame [fx fy fz tx ty tz] N / Nm
         self.message = ""  # the last refusal or fault, for the operator
         self.board_frame = None  # appliance.api.BoardFrame: the board registered on a real robot (3D view)
+        self.taught_corners: list = []  # board corners taught in teach mode (base, m), for register_board
+        self._chip_scale = None  # the lab balance, opened by chip_scale()
 
     @property
     def uses_emulator(self) -> bool:
@@ -390,19 +392,59 @@ class Appliance:
         """A real robot finds the board by touching it; the emulator knows where it is."""
         return self.emulation is None
 
-    def register_board(self, board: str, progress: Progress | None = None):
+    def register_board(self, board: str, progress: Progress | None = None, *, extent: str = "probe",
+                       edge_search_m: float | None = None):
         """Find the clamped board under the parked plane by guarded contacts
-        (appliance/trials/board_registration.py); returns its BoardFrame and keeps it."""
-        from appliance.trials.board_registration import register_board
-        from sim.planing import PlaningInputError, preset
+        (appliance/trials/board_registration.py): its plane, and its extent by probing the
+        edges (each within ``edge_search_m`` of where the board's nominal size puts it), from
+        the two corners taught in teach mode (``teach_board_corner``), or the nominal size.
+        Returns its BoardFrame and keeps it."""
+        import dataclasses
 
-        try:
-            spec = preset(board)
-        except PlaningInputError as exc:
-            raise UserError(str(exc)) from None
+        from appliance.trials.board_registration import (RegistrationRefused, RegistrationSettings, SoleFootprint,
+                                                         register_board)
+        from appliance.trials.boards import board_spec
+
+        spec = board_spec(board)
+        tool = self.config.tool
+        settings = RegistrationSettings(sole=SoleFootprint(tool.sole_ahead_m, tool.sole_behind_m,
+                                                           tool.sole_half_width_m))
+        if edge_search_m is not None:
+            if not 0.005 <= edge_search_m <= 0.2:
+                raise RegistrationRefused(f"the edge search must be 5..200 mm, got {1000 * edge_search_m:g} mm")
+            settings = dataclasses.replace(settings, edge_search_m=float(edge_search_m))
+        corners = None
+        if extent == "corners":
+            if len(self.taught_corners) < 2:
+                raise RegistrationRefused(f"teach two opposite corners of the board first (taught: "
+                                          f"{len(self.taught_corners)}): in teach mode guide the plane's tcp mark "
+                                          "over a corner and confirm it, then the opposite corner")
+            corners = np.array(self.taught_corners[-2:])
         say = (lambda message: progress(0.5, message)) if progress else (lambda message: None)
-        self.board_frame = register_board(self, spec.length_m, spec.width_m, say=say)
+        self.board_frame = register_board(self, spec.length_m, spec.width_m, settings, say=say, extent=extent,
+                                          corners_m=corners)
+        self.taught_corners = []
         return self.board_frame
+
+    def teach_board_corner(self) -> np.ndarray:
+        """Teach mode: keep where the operator holds the plane (its TCP) as a corner of the board;
+        the last two taught are the ones ``register_board(extent="corners")`` uses."""
+        from appliance.trials.board_registration import taught_corner
+
+        corner = taught_corner(self)
+        self.taught_corners = (self.taught_corners + [corner])[-2:]
+        return corner
+
+    def chip_scale(self):
+        """The lab balance of [scale] (appliance/trials/weighing.py ChipScale), opened on first
+        use and kept until ``stop``; None when no balance is configured."""
+        if not self.config.scale.port:
+            return None
+        if self._chip_scale is None:
+            from appliance.trials.weighing import ChipScale
+
+            self._chip_scale = ChipScale.open(self.config.scale)
+        return self._chip_scale
 
     # --- improvement sessions (the panel's Improve tab) ------------------------
     def start_improvement(self, demo_id: int, board: str):
@@ -434,6 +476,9 @@ class Appliance:
         return str(out_dir)
 
     def stop(self) -> None:
+        if self._chip_scale is not None:
+            self._chip_scale.close()
+            self._chip_scale = None
         if self.recorder is not None and self.recorder.recording:
             try:
                 self.recorder.stop({"stopped_by": "appliance shutdown"})

@@ -50,6 +50,9 @@ from sim.krc import Krc, KrcConfig, KrcConfigError
 from sim.krc_quality import QualityConfig
 from sim.planing_emulation import PLANING_OPS, PlaningEmulation, handle_planing_request
 
+# What a black box's operator port serves: a person's hands on the plane (sim/demonstrator.py EmulatedHand).
+OPERATOR_OPS = ("ping", "hand_set", "hand_state", "push", "clear_push")
+
 DEFAULT_REMOTE = ("127.0.0.1", 49938)
 SCENES = ("planing", "bare")
 _TIMING_SAMPLES = 1 << 16
@@ -92,10 +95,15 @@ class EmulatorConfig:
     board_state_path: str | None = None  # black box: the board's surface survives restarts here
     balance: bool = True  # serve the lab balance (MT-SICS) on a pseudo-terminal
     balance_seed: int = 0
+    # Black box: the lab operator's hands (OPERATOR_OPS only: guiding the plane in teach mode, as
+    # a person does at a real KRC) on this loopback port; 0: any free. Nothing the client reads.
+    operator_port: int | None = None
 
     def __post_init__(self) -> None:
         if self.black_box and self.control_port is not None:
             raise EmulatorError("a black-box emulator has no control channel: leave the control port unset (-1)")
+        if self.operator_port is not None and not self.black_box:
+            raise EmulatorError("the operator's hands port is for a black box (the control channel has the hand)")
         host, port = self.remote
         if not 0 < int(port) < 65536:
             raise EmulatorError(f"remote port must be 1..65535, got {port}")
@@ -220,9 +228,10 @@ class Emulator:
         self._ancbufsize = socket.CMSG_SPACE(_TIMESPEC.size)
         self._wall_minus_perf_s = time.time() - perf_counter()
         self.control = None
-        if config.control_port is not None:
+        self._operator_only = config.control_port is None and config.operator_port is not None
+        if config.control_port is not None or self._operator_only:
             try:
-                self.control = ControlServer(config.control_port)
+                self.control = ControlServer(config.control_port if not self._operator_only else config.operator_port)
             except Exception:
                 self.fri_sock.close()
                 raise
@@ -540,6 +549,8 @@ class Emulator:
 
     def _handle_control(self, req: dict) -> Any:
         op = req["op"]
+        if self._operator_only and op not in OPERATOR_OPS:
+            raise ControlRequestError(f"the operator's hands do {', '.join(OPERATOR_OPS)} only, not {op!r}")
         if op == "ping":
             return {"fri_port": self.fri_address[1], "remote": list(self.remote), "lockstep": self.config.lockstep}
         if op == "push":
@@ -728,6 +739,9 @@ def add_emulator_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--black-box", action="store_true",
                         help="only what a lab has (FRI, the CAN bus, the balance's serial line): no control channel; "
                              "the board is clamped on the bench and planed by whatever touches it")
+    parser.add_argument("--operator-port", type=int, default=-1, metavar="P",
+                        help="black box: the lab operator's hands (hand_set, hand_state, push) on 127.0.0.1:P, for "
+                             "tests that guide the arm in teach mode (0: any free; default -1: off)")
     parser.add_argument("--board", default="A", help="black box: the board preset clamped on the bench (default A)")
     parser.add_argument("--board-seed", type=int, default=0, help="black box: the board's grain seed (default 0)")
     parser.add_argument("--board-state", default=None, metavar="FILE",
@@ -776,6 +790,7 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
             board_seed=args.board_seed,
             board_state_path=args.board_state,
             balance=not args.no_balance,
+            operator_port=None if args.operator_port < 0 else args.operator_port,
         )
     except FaultConfigError as exc:
         raise EmulatorError(str(exc)) from None
@@ -797,13 +812,15 @@ def run_from_args(args: argparse.Namespace, out=sys.stdout) -> int:
             f"emulator: KRC at {emulator.fri_address[0]}:{emulator.fri_address[1]} sending to "
             f"{config.remote[0]}:{config.remote[1]} every {config.cycle_ms:g} ms"
             f"{' (lockstep)' if config.lockstep else ''}; control channel "
-            f"{f'{control[0]}:{control[1]}' if control else 'off'}; F/T sensor (socketcand) "
+            f"{f'{control[0]}:{control[1]}' if control and not config.black_box else 'off'}; F/T sensor (socketcand) "
             f"{f'{emulator.ft_address[0]}:{emulator.ft_address[1]}' if emulator.ft_address else 'off'}; Ctrl-C stops",
             file=out,
             flush=True,
         )
         if emulator.scale_device:
             print(f"emulator: lab balance (MT-SICS, 9600 8N1) on {emulator.scale_device}", file=out, flush=True)
+        if config.black_box and control:
+            print(f"emulator: the operator's hands on {control[0]}:{control[1]}", file=out, flush=True)
         if config.black_box:
             print(f"emulator: black box: no control channel; board {config.board} (seed {config.board_seed}) "
                   f"clamped on the bench" + (f", its surface kept in {config.board_state_path}"

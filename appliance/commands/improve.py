@@ -2,7 +2,7 @@
 
     appliance improve [--demo ID] --board A [--auto-scale] [--strokes-ip 30] [--strokes-exp K]
                       [--strokes-up 10] [--seed N] [--simulated] [--new] [--yes] [--register]
-                      [--data-dir DIR]
+                      [--extent probe|corners|nominal] [--edge-search MM] [--data-dir DIR]
 
 Imitates the demonstration (episode ID of the store; with --simulated and no
 --demo, a simulated demonstration of the board's typical stroke), then runs
@@ -14,9 +14,13 @@ stroke (--new starts a fresh one instead).
 
 On a real robot (robot.hardware = "krc") the board is registered first: the
 operator clamps it, parks the plane over its middle and presses Enter (--yes:
-already done); the appliance finds the surface by guarded contacts and stores
-the board frame with the session (a resumed session reuses it; --register
-registers again). Without --demo the session imitates the board's typical
+already done); the appliance finds the surface by guarded contacts, then the
+board's edges (--extent probe, the default: guarded touches, each edge within
+--edge-search mm of where the board's nominal size puts it), or takes them from
+two opposite corners the operator guides the plane to in teach mode (--extent
+corners: Enter at each corner, also with --yes), or assumes the nominal size
+(--extent nominal). The board frame is stored with the session (a resumed
+session reuses it; --register registers again). Without --demo the session imitates the board's typical
 stroke laid onto the registered board. With a lab balance configured ([scale]
 port) each stroke's chips are weighed on it (zero the empty tray, tip the
 chips in); otherwise, or when the balance gives no reading, the operator
@@ -62,6 +66,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                              "stop in a stroke may be reset at once")
     parser.add_argument("--register", action="store_true",
                         help="real robot: register the board again even if the session has a registration")
+    parser.add_argument("--extent", choices=("probe", "corners", "nominal"), default="probe",
+                        help="real robot: find the board's edges by guarded touches (probe, default), from two "
+                             "corners taught in teach mode (corners), or take the board's nominal size (nominal)")
+    parser.add_argument("--edge-search", type=float, default=30.0, metavar="MM",
+                        help="real robot, --extent probe: search each edge within MM of where the board's nominal "
+                             "size, centred on the parked plane, puts it (default 30)")
     return parser
 
 
@@ -116,15 +126,13 @@ def _session_dir(data_dir, session: PlaningSession):
 
 def _run_on_lab_robot(app, args: argparse.Namespace, settings: SessionSettings, source):
     """A session on a real KRC: register the board, weigh on the lab balance or ask the operator."""
-    from appliance.trials.board_registration import register_board
+    from appliance.trials.boards import board_spec
     from appliance.trials.lab_runner import LabStrokeRunner, demonstration_on_board
-    from appliance.trials.weighing import ChipScale
-    from sim.planing import preset
 
     config = args.app_config
     if args.auto_scale and not config.scale.port:
         raise UserError("--auto-scale on a real robot needs the lab balance: set [scale] port in appliance.toml")
-    board = preset(args.board)
+    board = board_spec(args.board)
     existing = None if args.new else find_unfinished_session(app.store, args.board, args.demo, settings,
                                                              any_demo=args.demo is None)
     session = PlaningSession.resume(app.store, existing) if existing is not None else None
@@ -133,11 +141,7 @@ def _run_on_lab_robot(app, args: argparse.Namespace, settings: SessionSettings, 
         print(f"resuming session {existing} (board {session.board})"
               + ("; using its board registration" if frame is not None else ""), file=sys.stderr)
     if frame is None:
-        if not args.yes:
-            _wait_for_enter(f"clamp board {board.name} ({100 * board.length_m:.0f} x {100 * board.width_m:.0f} cm) and "
-                            "park the plane over its middle, sole down, toe along the grain; press Enter to register it")
-        frame = register_board(app, board.length_m, board.width_m,
-                               say=lambda message: print(f"register: {message}", file=sys.stderr, flush=True))
+        frame = _register(app, args, board)
     if session is None:
         if args.demo is None:
             print(f"no --demo: imitating the typical stroke of board {board.name} laid onto the registered board",
@@ -150,16 +154,45 @@ def _run_on_lab_robot(app, args: argparse.Namespace, settings: SessionSettings, 
     if session.board_frame() is None or args.register or existing is None:
         session.set_board_frame(frame)
     app.board_frame = frame
-    scale = ChipScale.open(config.scale) if config.scale.port else None
+    scale = app.chip_scale()  # closed when the appliance stops
     say = lambda message: print(message, file=sys.stderr, flush=True)  # noqa: E731
-    try:
-        runner = LabStrokeRunner(app, frame, board.name, scale=scale, say=say,
-                                 confirm_reset=(lambda message: True) if args.yes else _confirm_reset)
-        weights = _scale_or_prompt if scale is not None else source
-        return run_session(session, runner, weights, progress=_show_progress)
-    finally:
-        if scale is not None:
-            scale.close()
+    runner = LabStrokeRunner(app, frame, board.name, scale=scale, say=say,
+                             confirm_reset=(lambda message: True) if args.yes else _confirm_reset)
+    weights = _scale_or_prompt if scale is not None else source
+    return run_session(session, runner, weights, progress=_show_progress)
+
+
+def _register(app, args: argparse.Namespace, board):
+    """Register the clamped board (``--extent``): its plane by guarded contacts, its extent by
+    probing the edges, from two corners taught in teach mode, or the nominal size."""
+    from appliance.trials.board_registration import RegistrationRefused
+
+    size = f"{100 * board.length_m:.0f} x {100 * board.width_m:.0f} cm"
+    if args.extent == "corners":
+        if not args.yes:
+            _wait_for_enter(f"clamp board {board.name} ({size}); the arm goes into teach mode: press Enter")
+        app.set_mode("teach")
+        app.wait_connected()
+        for corner in ("near-left", "far-right"):
+            while True:
+                _wait_for_enter(f"guide the plane's tcp mark (the iron, on the sole) over the board's {corner} corner, "
+                                "hold it still there and press Enter",
+                                "no confirmation on stdin: the corners were not taught; run the command again")
+                try:
+                    where = app.teach_board_corner()
+                except RegistrationRefused as exc:
+                    print(f"register: {exc}", file=sys.stderr, flush=True)
+                    continue
+                print(f"register: {corner} corner at {np.round(1000 * where).astype(int).tolist()} mm",
+                      file=sys.stderr, flush=True)
+                break
+        print("register: let go of the plane: the arm holds and touches the board", file=sys.stderr, flush=True)
+    elif not args.yes:
+        _wait_for_enter(f"clamp board {board.name} ({size}) and park the plane over its middle, sole down, toe along "
+                        "the grain; press Enter to register it")
+    return app.register_board(board.name, lambda fraction, message: print(f"register: {message}", file=sys.stderr,
+                                                                          flush=True),
+                              extent=args.extent, edge_search_m=args.edge_search / 1000.0)
 
 
 def _scale_or_prompt(request: PendingStroke, outcome: StrokeOutcome | None, refusal: str | None):

@@ -6,8 +6,8 @@ balance or the operator. One stroke:
 
 1. check the stroke lies on the registered board (start and end within its
    extent, ``edge_margin_m`` inside); refuse otherwise;
-2. approach: up to ``approach_height_m`` above the board, then above the
-   stroke's first pose (its orientation);
+2. approach: up to ``approach_height_m`` above the board (when lower), then
+   above the stroke's first pose (its orientation);
 3. guarded descent along the board's normal until the contact force passes
    ``contact_threshold_n`` (appliance/motion.py);
 4. the stroke policy as points from the contact: its poses (shifted along the
@@ -18,7 +18,8 @@ balance or the operator. One stroke:
    the commanded one (and under ``lost_contact_n``) for ``lost_contact_s``
    while more than ``min_commanded_n`` is commanded, or the sole drops
    ``drop_m`` below the board's plane (off an edge); the robot then holds;
-5. lift ``lift_height_m`` along the normal, return above the stroke's start;
+5. lift ``lift_height_m`` along the normal (the next stroke's approach takes
+   the arm back; a lift after a failed descent returns above its start);
 6. weigh the chips on the balance when one is attached (appliance/trials/
    weighing.py); a refusal is kept in the outcome and the operator types it.
 
@@ -61,8 +62,8 @@ class LabStrokeRunner(StrokeRunner):
     """
 
     def __init__(self, app, board: BoardFrame, board_name: str, *, scale=None, record: bool = True,
-                 say=lambda message: None, confirm_reset=None, stiffness=STROKE_STIFFNESS, approach_height_m: float = 0.02,
-                 descent_speed_m_s: float = 0.03, contact_threshold_n: float = 5.0, lift_height_m: float = 0.03,
+                 say=lambda message: None, confirm_reset=None, stiffness=STROKE_STIFFNESS, approach_height_m: float = 0.01,
+                 descent_speed_m_s: float = 0.04, contact_threshold_n: float = 5.0, lift_height_m: float = 0.03,
                  move_speed_m_s: float = 0.5,
                  edge_margin_m: float = 0.005, lost_contact_n: float = 2.0, lost_contact_s: float = 0.1,
                  min_commanded_n: float = 10.0, drop_m: float = 0.005, stroke_timeout_s: float = 60.0,
@@ -86,7 +87,7 @@ class LabStrokeRunner(StrokeRunner):
         self.drop_m = float(drop_m)
         self.stroke_timeout_s = float(stroke_timeout_s)
         self.task = task
-        self.motion = CheckedMotion(app, speed_m_s=move_speed_m_s)
+        self.motion = CheckedMotion(app, speed_m_s=move_speed_m_s, min_move_s=0.25)
         self.strokes_done = 0
 
     # --- where things are on the board -------------------------------------------------
@@ -126,7 +127,7 @@ class LabStrokeRunner(StrokeRunner):
         above[:3, 3] += (self.approach_height_m - height) * up
         self._move_above(above)
         try:
-            contact = self.motion.guarded_move(-up, self.approach_height_m + 0.015, self.descent_speed_m_s,
+            contact = self.motion.guarded_move(-up, self.approach_height_m + 0.012, self.descent_speed_m_s,
                                                self.contact_threshold_n,
                                                lambda samples: contact_force_along(self.app, samples, up),
                                                f"the descent onto the board for stroke {index + 1}")
@@ -161,7 +162,7 @@ class LabStrokeRunner(StrokeRunner):
             self.app.reset()
             stopped = False
         if not stopped:
-            self._lift_and_return(above)
+            self._lift_and_return(None)
         self.strokes_done = index + 1
         measured = rollout_from_samples(end.samples if end.samples is not None else [])
         details = {"simulated": False, "runner": "lab", "board": self.board_name, "stroke_number": index + 1,
@@ -219,13 +220,15 @@ class LabStrokeRunner(StrokeRunner):
         except MotionError as exc:
             raise LabRunnerError(str(exc)) from None
 
-    def _lift_and_return(self, above: np.ndarray) -> None:
+    def _lift_and_return(self, above: np.ndarray | None) -> None:
+        """Lift off the board; then, when ``above`` is given, return over the stroke's start."""
         try:
             status = self.app.client.status()
             if status.mode != LinkMode.HOLD:
                 self.app.set_mode("hold")
             self.motion.lift(self.lift_height_m, "the lift off the board", axis=self.board.up_axis)
-            self.motion.move_to(above, "above the stroke's start")
+            if above is not None:
+                self.motion.move_to(above, "above the stroke's start")
         except MotionError as exc:
             raise LabRunnerError(f"after the stroke: {exc}") from None
 

@@ -48,7 +48,7 @@ from appliance.trials import report as report_module
 from appliance.trials.imitation import ORIENTATION_ENCODINGS, PlaningPolicy, imitate
 from appliance.trials.stroke_runner import StrokeOutcome, StrokeRunner
 from appliance.trials.weights import parse_chips_weight
-from sim.planing import BOARD_PRESETS
+from appliance.trials.boards import BOARDS
 
 SESSION_KIND = "planing_improvement"
 CHIP_WEIGHT = "chip_weight"
@@ -502,9 +502,9 @@ def _board_name(board: str) -> str:
     if not isinstance(board, str) or not board.strip():
         raise SessionError("a session needs a board (preset A, B, C or D)")
     name = board.strip()
-    if name.upper() in BOARD_PRESETS:
+    if name.upper() in BOARDS:
         return name.upper()
-    raise SessionError(f"unknown board {board!r}: choose a preset ({', '.join(BOARD_PRESETS)})")
+    raise SessionError(f"unknown board {board!r}: choose a preset ({', '.join(BOARDS)})")
 
 
 def _session_policies(store: SessionStore, session_id: int) -> list[dict]:

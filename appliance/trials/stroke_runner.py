@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from appliance.errors import UserError
-from sim.planing import EmulatedScale, cut_stroke, make_board, preset, typical_demo_stroke
+from appliance.trials.boards import board_spec, typical_stroke_samples
 
 ROLLOUT_KEYS = ("t_s", "position_m", "quaternion_wxyz", "normal_force_n")
 # Where the simulated board lies in the robot base frame: the centre of its near end on the
@@ -89,21 +89,21 @@ def validated_rollout(rollout: dict) -> dict[str, np.ndarray]:
 
 def simulated_demonstration(board: str, seed: int = 0, rate_hz: float = 1000.0,
                             origin_m=SIMULATED_BOARD_ORIGIN_M) -> dict[str, np.ndarray]:
-    """A kinesthetic demonstration of the typical stroke on a preset board, in the robot base frame.
+    """A kinesthetic demonstration of the typical stroke on a board, in the robot base frame.
 
-    The sim's typical stroke (minimum-jerk along the grain, sin^2 force bump) with human
+    The board's typical stroke (appliance/trials/boards.py: minimum-jerk along the grain, sin^2
+    force bump) with human
     variability drawn from ``seed``: peak force within a few per cent, a slow force wobble,
     a millimetre of sideways drift and a slight tilt. Keys as a policy rollout.
     """
     rng = np.random.default_rng([seed, 0x5EED])
-    stroke = typical_demo_stroke(board, rate_hz)
-    t = stroke.time_s
+    t, along, typical_force = typical_stroke_samples(board_spec(board), rate_hz)
     u = t / t[-1]
     envelope = np.sin(np.pi * u) ** 2
     wobble = 0.02 * np.sin(2 * np.pi * (2.0 * u + rng.uniform()))
-    force = stroke.normal_force_n * float(np.exp(0.03 * rng.standard_normal())) * (1.0 + wobble * envelope)
+    force = typical_force * float(np.exp(0.03 * rng.standard_normal())) * (1.0 + wobble * envelope)
     origin = np.asarray(origin_m, dtype=float)
-    position = np.column_stack([origin[0] + stroke.along_m,
+    position = np.column_stack([origin[0] + along,
                                 origin[1] + 0.001 * rng.standard_normal() * u,
                                 np.full(t.size, origin[2])])
     tilt_rad = np.deg2rad(1.0) * rng.standard_normal() * np.sin(np.pi * u)
@@ -133,6 +133,8 @@ class SimulatedStrokeRunner(StrokeRunner):
 
     def __init__(self, board: str, seed: int = 0, state_path: str | Path | None = None,
                  origin_m=SIMULATED_BOARD_ORIGIN_M, blade_projection_mm: float | None = None):
+        from sim.planing import make_board, preset  # the emulated board: sim's facts, not the operator's
+
         self.board_name = preset(board).name
         self.seed = int(seed)
         self.origin_m = np.asarray(origin_m, dtype=float)
@@ -146,6 +148,8 @@ class SimulatedStrokeRunner(StrokeRunner):
 
     def run_stroke(self, policy_rollout: dict[str, np.ndarray], stroke_index: int | None = None) -> StrokeOutcome:
         """``stroke_index`` is not used: this runner keeps one generation of its board (state_path)."""
+        from sim.planing import EmulatedScale, cut_stroke
+
         arrays = validated_rollout(policy_rollout)
         commanded = arrays["normal_force_n"]
         if commanded.max() > MAX_COMMANDED_FORCE_N:

@@ -19,6 +19,12 @@ from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[2]
 BOARD_TOP_Z_M = 0.03  # sim/models/scene_planing.xml: board body at z 0.015, half-height 0.015
+# The scene's board (sim/models/scene_planing.xml): centre (0.55, 0) m, 0.26 m across along base x,
+# 0.58 m along the grain along base y; the emulator's start pose parks the plane over its middle,
+# toe along +y.
+BOARD_CENTRE_XY_M = (0.55, 0.0)
+BOARD_LENGTH_M = 0.58
+BOARD_WIDTH_M = 0.26
 
 
 def free_udp_port() -> int:
@@ -30,15 +36,19 @@ def free_udp_port() -> int:
 class BlackBoxEmulator:
     """`appliance emulator --black-box` in a subprocess; the addresses it prints."""
 
-    def __init__(self, remote_port: int, *extra: str, lockstep: bool = True, board: str = "A"):
+    def __init__(self, remote_port: int, *extra: str, lockstep: bool = True, board: str = "A",
+                 operator: bool = False):
         argv = [sys.executable, "-m", "appliance.cli", "emulator", "--black-box", "--remote",
                 f"127.0.0.1:{remote_port}", "--ft-port", "0", "--board", board, *extra]
         if lockstep:
             argv.append("--lockstep")
+        if operator:
+            argv += ["--operator-port", "0"]
         self.process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
         self.lines: list[str] = []
         self.ft_port = None
         self.scale_device = None
+        self.operator_port = None  # the operator's hands (--operator-port): the test's, never the appliance's
         for line in self.process.stdout:
             self.lines.append(line)
             match = re.search(r"F/T sensor \(socketcand\) 127\.0\.0\.1:(\d+)", line)
@@ -47,6 +57,9 @@ class BlackBoxEmulator:
             match = re.search(r"lab balance \(MT-SICS.*\) on (\S+)", line)
             if match:
                 self.scale_device = match.group(1)
+            match = re.search(r"operator's hands on 127\.0\.0\.1:(\d+)", line)
+            if match:
+                self.operator_port = int(match.group(1))
             if "black box" in line:
                 break
         if self.ft_port is None or self.scale_device is None:
@@ -70,6 +83,44 @@ class BlackBoxEmulator:
                 self.process.wait()
         self._drain.join(2.0)
         return "".join(self.lines)
+
+
+class OperatorHand:
+    """The lab operator's hand on the plane (the black box's --operator-port): guides the arm in
+    teach mode the way a person does (sim/demonstrator.py EmulatedHand), for teaching corners."""
+
+    def __init__(self, emulator: BlackBoxEmulator):
+        from sim.control import EmulatorControl
+
+        assert emulator.operator_port is not None, "start the BlackBoxEmulator with operator=True"
+        self.control = EmulatorControl("127.0.0.1", emulator.operator_port, timeout_s=5.0)
+
+    def tcp_m(self) -> np.ndarray:
+        return np.asarray(self.control.call("hand_state")["tcp_pose"], dtype=float).reshape(4, 4)[:3, 3]
+
+    def guide_to(self, position_m, timeout_s: float = 60.0, tolerance_m: float = 0.001) -> np.ndarray:
+        """Pull the plane's tcp to ``position_m`` (base, m), holding the orientation it has; returns
+        where it came to rest (still holding it there)."""
+        import time
+
+        pose = np.asarray(self.control.call("hand_state")["tcp_pose"], dtype=float).reshape(4, 4)
+        self.control.call("hand_set", position_m=[float(v) for v in position_m], stiffness_n_m=[400.0] * 3,
+                          damping_n_s_m=[60.0] * 3, orientation=pose[:3, :3].tolist())
+        deadline = time.monotonic() + timeout_s
+        last = self.tcp_m()
+        while time.monotonic() < deadline:
+            time.sleep(0.3)
+            now = self.tcp_m()
+            if np.linalg.norm(now - np.asarray(position_m)) < tolerance_m and np.linalg.norm(now - last) < 2e-4:
+                return now
+            last = now
+        raise AssertionError(f"the hand did not bring the tcp to {position_m} (at {last})")
+
+    def release(self) -> None:
+        self.control.call("hand_set", release=True)
+
+    def close(self) -> None:
+        self.control.close()
 
 
 def sensor_pose_in_robot_frame() -> list[float]:
