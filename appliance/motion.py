@@ -96,9 +96,9 @@ class MotionEnd:
 
 @dataclass(frozen=True)
 class Contact:
-    """Where a guarded move touched: the measured pose (4x4) where the contact force began to
-    rise, the force against the motion at the first sample past the threshold (N), and how far
-    the move had gone to the contact (m)."""
+    """Where a guarded move touched: the measured pose (4x4) where the arm holds against the
+    contact, the force against the motion at the first sample past the threshold (N), and how
+    far the move had gone to the contact (m)."""
 
     pose: np.ndarray
     force_n: float
@@ -318,19 +318,33 @@ class CheckedMotion:
         except (UserError, ValueError, RuntimeError) as exc:  # an appliance without this module's errors
             raise MotionAborted(f"move to {what} failed: {exc}") from None
 
+    def settle(self, still_m_s: float = 0.003, window_s: float = 0.02, timeout_s: float = 1.0) -> bool:
+        """Wait (up to ``timeout_s``) until the arm has come to rest after a move (TCP speed
+        below ``still_m_s`` over ``window_s`` of cycles); True when it did. A guarded move that
+        starts while the arm still drifts lands sliding."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            recent = self.app.recent_samples(window_s)
+            if len(recent) >= 2:
+                p = recent["msr_cart_pos"].reshape(-1, 3, 4)[:, :, 3]
+                elapsed = float(recent["krc_time_s"][-1] - recent["krc_time_s"][0])
+                if elapsed > 0 and np.linalg.norm(p[-1] - p[0]) / elapsed < still_m_s:
+                    return True
+            time.sleep(0.005)
+        return False
+
     # --- guarded moves --------------------------------------------------------------------
     def guarded_move(self, direction: np.ndarray, travel_m: float, speed_m_s: float, threshold_n: float,
-                     force_against: Callable[[np.ndarray], np.ndarray], what: str,
-                     onset_fraction: float = 0.3) -> Contact:
+                     force_against: Callable[[np.ndarray], np.ndarray], what: str) -> Contact:
         """Move slowly along ``direction`` until the force against the motion passes ``threshold_n``.
 
         ``force_against(samples)`` gives, per cycle sample, the contact force (N) opposing the
         motion (e.g. the F/T force along the board's normal for a move down onto it). The
         move stops at the first sample past the threshold and the robot holds there; a move
         that covers ``travel_m`` without contact raises NoContact, any other end MotionAborted.
-        The contact's pose is where the force began to rise: the last sample before the
-        crossing below ``onset_fraction * threshold_n`` (the arm has pressed on since, and the
-        faster the move the farther: the onset does not depend on the speed).
+        The contact's pose is the measured pose where the arm holds against what it touched
+        (it stopped the arm: the measurement does not depend on how late the force reading
+        arrived, which a stiff surface makes it worth millimetres at these speeds).
         """
         T_start = self.measured_pose()
         direction = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
@@ -341,11 +355,9 @@ class CheckedMotion:
         points = straight_line(T_start, direction, travel_m, speed_m_s, stiffness=self.stiffness,
                                damping=self.damping)
         contact: dict = {}
-        forces: list[np.ndarray] = []
 
         def watch(samples: np.ndarray) -> str | None:
             force = np.asarray(force_against(samples), dtype=float)
-            forces.append(force)
             past = np.flatnonzero(force > threshold_n)
             if past.size == 0:
                 return None
@@ -354,11 +366,7 @@ class CheckedMotion:
 
         end = stream(self.client, points, what=what, watch=watch, connect_timeout_s=self.connect_timeout_s)
         if end.stopped_by == "contact":
-            force = np.concatenate(forces)
-            crossing = int(np.flatnonzero(force > threshold_n)[0])
-            before = np.flatnonzero(np.isfinite(force[:crossing]) & (force[:crossing] < onset_fraction * threshold_n))
-            onset = int(before[-1]) if before.size else crossing
-            pose = frame_matrix(end.samples["msr_cart_pos"][onset])
+            pose = self.measured_pose()
             travel = float(np.dot(pose[:3, 3] - T_start[:3, 3], direction))
             return Contact(pose, contact["force"], travel)
         if end.status.mode == LinkMode.STOPPED:

@@ -24,6 +24,8 @@ from ui.client_context import ClientContext  # noqa: E402
 
 MAX_GRAMS = 500.0
 TYPICAL_STROKE = "typical stroke on the registered board"
+# The Register dialog's extent choices (appliance/trials/board_registration.py EXTENTS).
+REGISTRATION_EXTENTS = {"probe the edges": "probe", "taught corners": "corners", "nominal size": "nominal"}
 
 
 def show_board_frame(scene, frame) -> None:
@@ -165,11 +167,12 @@ def build_improve_tab(ctx: ClientContext, tab) -> None:
             use(api.start_improvement(int(demo.value.split(":")[0]), board.value.strip()))
         refresh_lists()
 
-    def register_board() -> None:
-        frame = api.register_board(board.value.strip())
+    def register_board(extent: str) -> None:
+        frame = api.register_board(board.value.strip(), extent=extent)
         registration.content = (f"Board registered: top face at z = {1000 * frame.origin_m[2]:.1f} mm, tilt "
-                                f"{frame.tilt_deg:.2f} deg, flat within {1000 * frame.flatness_m:.2f} mm "
-                                f"({len(frame.points_m)} contacts)")
+                                f"{frame.tilt_deg:.2f} deg, flat within {1000 * frame.flatness_m:.2f} mm, "
+                                f"{1000 * frame.length_m:.0f} x {1000 * frame.width_m:.0f} mm ({extent}, "
+                                f"{len(frame.points_m)} contacts)")
         show_board_frame(ctx.client.scene, frame)
         refresh_lists()
 
@@ -178,14 +181,35 @@ def build_improve_tab(ctx: ClientContext, tab) -> None:
         modal = gui.add_modal("Register the board")
         with modal:
             gui.add_markdown(f"Clamp board **{board.value.strip()}**, park the plane over its middle (sole down, toe "
-                             "along the grain), then register: the arm touches the board at four points.")
+                             "along the grain), then register: the arm touches the board's surface at four points, "
+                             "then finds its edges by touching near them. Or teach two opposite corners first: "
+                             "**Teach corners** puts the arm in teach mode; guide the plane's tcp mark over a "
+                             "corner, hold it still, **Corner here**; then the opposite corner.")
+            teach = gui.add_button("Teach corners")  # first: the dialog focuses it, not the dropdown
+            corner = gui.add_button("Corner here", disabled=True)
+            taught = gui.add_markdown("")
+            extent = gui.add_dropdown("Extent", list(REGISTRATION_EXTENTS), initial_value="probe the edges")
             go = gui.add_button("Touch and register", color="green")
             cancel = gui.add_button("Cancel")
 
+        def start_teaching() -> None:
+            api.set_mode("teach")
+            corner.disabled = False
+            extent.value = "taught corners"
+            taught.content = "_teach mode: guide the plane's tcp mark over a corner, hold it still_"
+
+        def keep_corner() -> None:
+            where = api.teach_board_corner()
+            count = len(api.taught_corners)
+            taught.content = (f"Corner {count} at {np.round(1000 * where).astype(int).tolist()} mm"
+                              + (": now the opposite corner" if count < 2 else ": let go of the plane and register"))
+
         def run() -> None:
             modal.close()
-            register_board()
+            register_board(REGISTRATION_EXTENTS[extent.value])
 
+        teach.on_click(ctx.controlled(start_teaching))
+        corner.on_click(ctx.controlled(keep_corner))
         go.on_click(ctx.controlled(run))
         cancel.on_click(lambda _event: modal.close())
 

@@ -69,9 +69,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--extent", choices=("probe", "corners", "nominal"), default="probe",
                         help="real robot: find the board's edges by guarded touches (probe, default), from two "
                              "corners taught in teach mode (corners), or take the board's nominal size (nominal)")
-    parser.add_argument("--edge-search", type=float, default=30.0, metavar="MM",
+    parser.add_argument("--edge-search", type=float, default=20.0, metavar="MM",
                         help="real robot, --extent probe: search each edge within MM of where the board's nominal "
-                             "size, centred on the parked plane, puts it (default 30)")
+                             "size, centred on the parked plane, puts it (default 20)")
     return parser
 
 

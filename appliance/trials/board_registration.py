@@ -168,6 +168,7 @@ class _Prober:
     def touch(self, down: np.ndarray, speed: float, travel: float, what: str, link_retries: int = 2) -> Contact:
         """A guarded move ``travel`` along ``down``; one the link ended (the KRC left CMD, the
         measurements paused) goes on from where the arm holds, for the travel left."""
+        self.settle()
         start = self.pose()[:3, 3]
         for attempt in range(link_retries + 1):
             done = float((self.pose()[:3, 3] - start) @ down)
@@ -185,6 +186,10 @@ class _Prober:
                 self.app.wait_connected(10.0)
             except MotionError as exc:
                 raise RegistrationRefused(f"board registration: {exc}") from None
+
+    def settle(self) -> None:
+        """Until the arm rests after a move: a touch that starts while it drifts lands sliding."""
+        self.mover.settle()
 
     def move(self, T: np.ndarray, what: str) -> None:
         try:
@@ -423,6 +428,7 @@ def _edge_touch(probe: _Prober, frame: BoardFrame, orientation: np.ndarray, poin
     except NoContact:
         # Off the board the arm follows the line below the plane; one held up by the board
         # did touch, whatever the force readings said (a sensor's stale frames).
+        probe.settle()  # the arm trails its line: read where it came to rest
         below = -_height(probe, frame)
         if below > 0.5 * s.miss_depth_m:
             return None

@@ -62,8 +62,8 @@ class LabStrokeRunner(StrokeRunner):
     """
 
     def __init__(self, app, board: BoardFrame, board_name: str, *, scale=None, record: bool = True,
-                 say=lambda message: None, confirm_reset=None, stiffness=STROKE_STIFFNESS, approach_height_m: float = 0.01,
-                 descent_speed_m_s: float = 0.04, contact_threshold_n: float = 5.0, lift_height_m: float = 0.03,
+                 say=lambda message: None, confirm_reset=None, stiffness=STROKE_STIFFNESS, approach_height_m: float = 0.02,
+                 descent_speed_m_s: float = 0.03, contact_threshold_n: float = 5.0, lift_height_m: float = 0.03,
                  move_speed_m_s: float = 0.5,
                  edge_margin_m: float = 0.005, lost_contact_n: float = 2.0, lost_contact_s: float = 0.1,
                  min_commanded_n: float = 10.0, drop_m: float = 0.005, stroke_timeout_s: float = 60.0,
@@ -126,8 +126,9 @@ class LabStrokeRunner(StrokeRunner):
         above = first.copy()
         above[:3, 3] += (self.approach_height_m - height) * up
         self._move_above(above)
+        self.motion.settle()  # a sole landing while the arm still drifts along the grain starts a cut at rest
         try:
-            contact = self.motion.guarded_move(-up, self.approach_height_m + 0.012, self.descent_speed_m_s,
+            contact = self.motion.guarded_move(-up, self.approach_height_m + 0.015, self.descent_speed_m_s,
                                                self.contact_threshold_n,
                                                lambda samples: contact_force_along(self.app, samples, up),
                                                f"the descent onto the board for stroke {index + 1}")

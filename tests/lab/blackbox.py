@@ -157,6 +157,6 @@ watchdog_timeout_s = 0.5
 port = {panel_port}
 """
     if scale:
-        text += f'\n[scale]\nport = "{emulator.scale_device}"\nstable_timeout_s = 10.0\nload_timeout_s = 20.0\n'
+        text += f'\n[scale]\nport = "{emulator.scale_device}"\nstable_timeout_s = 10.0\nload_timeout_s = 8.0\n'
     path.write_text(text)
     return path

@@ -10,8 +10,8 @@ from blackbox import BlackBoxEmulator, free_udp_port  # noqa: E402
 
 @pytest.fixture(scope="session")
 def black_box():
-    """One `appliance emulator --black-box --lockstep` for the module's appliances, and the port it sends to."""
+    """One `appliance emulator --black-box --lockstep` (with the operator's hands) for the lab tests, and the port it sends to."""
     port = free_udp_port()
-    emulator = BlackBoxEmulator(port)
+    emulator = BlackBoxEmulator(port, operator=True)
     yield emulator, port
     emulator.stop()
