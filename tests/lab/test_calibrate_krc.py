@@ -1,6 +1,8 @@
 """`appliance calibrate` on hardware = "krc" against the black-box emulator in another process: the
 sensor's mounting from [sensor] pose_in_robot_frame (the lab's drawing), every move over FRI, the
-F/T sensor over socketcand; the fitted tool mass matches the emulated tool's."""
+F/T sensor over socketcand; the fitted tool mass matches the emulated tool's. By default three
+orientations around the cone (the fewest the fit accepts) besides the start, the fit itself being
+unit-tested in tests/calibration; the slow run (make soak) takes the command's default six."""
 import subprocess
 import sys
 
@@ -12,10 +14,11 @@ from calibration.store import latest_calibration
 from sim.arm_physics import ArmPhysics
 
 
-def test_calibrate_on_a_krc(black_box, tmp_path):
+@pytest.mark.parametrize("poses", [3, pytest.param(6, marks=pytest.mark.slow, id="default-6-poses")])
+def test_calibrate_on_a_krc(black_box, tmp_path, poses):
     emulator, port = black_box
     config = krc_config(tmp_path / "appliance.toml", port, emulator, scale=False)
-    done = subprocess.run([sys.executable, "-m", "appliance.cli", "calibrate", "--poses", "4", "--samples", "200",
+    done = subprocess.run([sys.executable, "-m", "appliance.cli", "calibrate", "--poses", str(poses), "--samples", "200",
                            "--config", str(config), "--data-dir", str(tmp_path / "data")],
                           capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
@@ -24,4 +27,4 @@ def test_calibrate_on_a_krc(black_box, tmp_path):
     assert record.tool_load.mass_kg == pytest.approx(ArmPhysics("planing").tool_mass_kg(), rel=0.03)
     pose = np.asarray(sensor_pose_in_robot_frame())
     assert np.allclose(record.frames.T_flange_sensor[:3, 3], pose[:3], atol=1e-6)
-    assert "calibrate [5/5]" in done.stderr
+    assert f"calibrate [{poses + 1}/{poses + 1}]" in done.stderr
