@@ -42,7 +42,9 @@ def krc_appliance(tmp_path_factory):
         yield app, emulator
     finally:
         if app is not None:
+            port = app.chip_scale().scale.port if app._chip_scale is not None else None
             app.stop()
+            assert port is None or not port.is_open, "the appliance left the balance's serial port open"
         emulator.stop()
 
 
@@ -93,6 +95,8 @@ def register_and_run_a_stroke(app, emulator, panel_factory, browser_context_fact
         assert stored is not None and np.allclose(stored.origin_m, app.board_frame.origin_m)
         entries = [e for e in app.store.current_operator_entries(kind="chip_weight") if e.session_id == session_id]
         assert [e.operator for e in entries] == ["scale"]
+        # sessions weigh on the appliance's one balance connection (closed when it stops: the fixture)
+        assert session.scale is app.chip_scale() and app.chip_scale().scale.port.is_open
     finally:
         if hand is not None:
             hand.close()
