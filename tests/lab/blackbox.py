@@ -98,9 +98,10 @@ class OperatorHand:
     def tcp_m(self) -> np.ndarray:
         return np.asarray(self.control.call("hand_state")["tcp_pose"], dtype=float).reshape(4, 4)[:3, 3]
 
-    def guide_to(self, position_m, timeout_s: float = 60.0, tolerance_m: float = 0.001) -> np.ndarray:
+    def guide_to(self, position_m, timeout_s: float = 120.0, tolerance_m: float = 0.001) -> np.ndarray:
         """Pull the plane's tcp to ``position_m`` (base, m), holding the orientation it has; returns
-        where it came to rest (still holding it there)."""
+        where it came to rest (still holding it there). ``timeout_s`` is wall-clock time: the
+        lockstep emulator runs at the appliance's pace, a fraction of real time on a loaded machine."""
         import time
 
         pose = np.asarray(self.control.call("hand_state")["tcp_pose"], dtype=float).reshape(4, 4)
