@@ -54,7 +54,8 @@ import numpy as np
 
 from appliance.api import BoardFrame
 from appliance.errors import UserError
-from appliance.motion import CheckedMotion, Contact, MotionAborted, MotionError, NoContact, frame_matrix
+from appliance.motion import CheckedMotion, Contact, MotionAborted, MotionError, NoContact
+from drivers.fri.codec import frame_to_matrix
 from drivers.types import LinkMode
 
 TOOL_TOE_AXIS = 1  # the plane's toe (stroke direction) is the TCP frame's +y in this lab's tool definition
@@ -146,7 +147,7 @@ def taught_corner(app, still_m_s: float = 0.01, window_s: float = 0.1) -> np.nda
                                   "over the corner, hold it still there and confirm")
     recent = app.recent_samples(window_s)
     if len(recent) < 2:
-        return frame_matrix(status.msr_cart_pos)[:3, 3]
+        return frame_to_matrix(status.msr_cart_pos)[:3, 3]
     positions = recent["msr_cart_pos"].reshape(-1, 3, 4)[:, :, 3]
     elapsed = float(recent["krc_time_s"][-1] - recent["krc_time_s"][0])
     speed = float(np.linalg.norm(positions[-1] - positions[0])) / max(elapsed, 1e-3)
