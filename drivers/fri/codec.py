@@ -15,6 +15,7 @@ ordered [x, y, z, A(Rz), B(Ry), C(Rx)]; damping is normalised (0.7 typical).
 from __future__ import annotations
 
 import enum
+import struct
 
 import numpy as np
 
@@ -158,6 +159,39 @@ MSR_STRUCT_FORMAT = "<4H 16f16iHH fHHfff ffffI 4H7f 7f12f7f7f12f12f7f7f6f42f49f7
 CMD_STRUCT_FORMAT = "<4H 16f16iHH I7f12f7f6f7f7f6f6f"
 
 
+def field_struct(dtype: np.dtype, *names: str) -> tuple[struct.Struct, int]:
+    """A struct.Struct for the consecutive scalar fields ``names`` of ``dtype``, and its byte offset.
+
+    For the 1 kHz path: ``unpack_from(buf, offset)`` of a few scalars costs less
+    than numpy field access, and the offsets come from the one layout above.
+    """
+    fields = dtype.fields
+    offset = fields[names[0]][1]
+    codes, at = [], offset
+    for name in names:
+        sub, field_offset = fields[name][:2]
+        if field_offset != at or sub.shape != () or sub.byteorder not in "<|=":
+            raise ValueError(f"FRI field {name!r} is not a little-endian scalar at byte {at}")
+        codes.append(sub.char)
+        at += sub.itemsize
+    return struct.Struct("<" + "".join(codes)), offset
+
+
+def field_slots(dtype: np.dtype, name: str) -> slice:
+    """The 4-byte slots (byte offset / 4) field ``name`` of ``dtype`` occupies."""
+    sub, offset = dtype.fields[name][:2]
+    return slice(offset // 4, (offset + sub.itemsize) // 4)
+
+
+def float32_slots(dtype: np.dtype) -> np.ndarray:
+    """Which 4-byte slots of ``dtype`` (byte offset / 4) hold float32 values (bool, one per slot)."""
+    slots = np.zeros(dtype.itemsize // 4, bool)
+    for sub, offset in (spec[:2] for spec in dtype.fields.values()):
+        if sub.base == np.dtype("<f4"):
+            slots[offset // 4 : offset // 4 + int(np.prod(sub.shape, dtype=int))] = True
+    return slots
+
+
 class FriDecodeError(ValueError):
     """A datagram that is not a valid FRI 1.0 measurement or command."""
 
@@ -211,16 +245,49 @@ def encode(rec: np.ndarray) -> bytes:
     return rec.tobytes()
 
 
-def frame_to_matrix(frame12) -> np.ndarray:
-    """FRI 3x4 row-major [R|p] (12 floats) -> 4x4 homogeneous matrix."""
-    m = np.eye(4)
-    m[:3, :] = np.asarray(frame12, dtype=float).reshape(3, 4)
-    return m
+# -- conventions of the fields: the one home of each (callers import these) ----------
+
+#: FRI six-vectors [x, y, z, A(Rz), B(Ry), C(Rx)] and task-frame wrenches
+#: [Fx, Fy, Fz, Tz, Ty, Tx] <-> [x, y, z, rx, ry, rz] and [fx, fy, fz, tx, ty, tz]:
+#: index with it along the last axis, either way (the permutation is its own inverse).
+FRI_TO_XYZ = np.array([0, 1, 2, 5, 4, 3])
+FRI_TO_XYZ.setflags(write=False)
+
+
+def wrench_from_tcp_ft(tcp_ft) -> np.ndarray:
+    """KRC task-frame wrenches (..., 6) [Fx Fy Fz Tz Ty Tx] to [fx fy fz tx ty tz] (float64)."""
+    return np.asarray(tcp_ft, dtype=np.float64)[..., FRI_TO_XYZ]
+
+
+def wrench_to_tcp_ft(wrench) -> np.ndarray:
+    """Wrenches (..., 6) [fx fy fz tx ty tz] to the KRC's addTcpFT order [Fx Fy Fz Tz Ty Tx]."""
+    return np.asarray(wrench, dtype=np.float64)[..., FRI_TO_XYZ]
+
+
+def frame_to_matrix(frame) -> np.ndarray:
+    """An FRI frame, 12 floats 3x4 [R|p] row-major (metres), to its 4x4 homogeneous matrix.
+    A 3x4 or 4x4 matrix is accepted too (its first three rows are taken)."""
+    values = np.asarray(frame, dtype=float)
+    if values.shape == (12,):
+        values = values.reshape(3, 4)
+    elif values.shape not in ((3, 4), (4, 4)):
+        raise ValueError(f"an FRI frame has 12 values (3x4 [R|p] row-major) or is a 4x4 matrix, "
+                         f"got shape {values.shape}")
+    matrix = np.eye(4)
+    matrix[:3, :] = values[:3, :]
+    return matrix
 
 
 def matrix_to_frame(matrix) -> np.ndarray:
     """4x4 (or 3x4) homogeneous matrix -> FRI 12-float row-major frame."""
     return np.asarray(matrix, dtype=float)[:3, :4].reshape(12)
+
+
+def frames_to_rotations_positions(frames) -> tuple[np.ndarray, np.ndarray]:
+    """FRI frames (N, 12) to rotations (N, 3, 3) and positions (N, 3) in metres (views when
+    the input is float64)."""
+    m = np.asarray(frames, dtype=np.float64).reshape(-1, 3, 4)
+    return m[:, :, :3], m[:, :, 3]
 
 
 def mirror_current_command(msr, cmd: np.ndarray) -> None:

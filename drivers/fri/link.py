@@ -32,8 +32,6 @@ from __future__ import annotations
 
 import enum
 import socket
-import struct
-import sys
 import time
 from dataclasses import dataclass, field
 
@@ -64,20 +62,16 @@ from drivers.fri.safety import (
 )
 from drivers.fri.setpoint import ContinuousSetpoint
 from drivers.fri.stats import Counter, LinkStats
+from drivers.fri.udp import STAMP_ANCILLARY_BYTES, enable_kernel_timestamps, kernel_stamp_s
 from drivers.ring import ShmRing
-from drivers.types import CYCLE_SAMPLE_DTYPE, LinkMode, SafetyFlag
+from drivers.types import LinkMode, SafetyFlag
 
-_HEADER = struct.Struct("<4H")
-_SEQ_PAIR = struct.Struct("<HH")
-_STATE_QUALITY = struct.Struct("<HH")  # @144
-_POWER_CONTROL = struct.Struct("<HH")  # @180
-_KRC_TIME = struct.Struct("<f")  # @140
-_SAMPLE_TIME = struct.Struct("<f")  # desiredMsrSampleTime @148
-_TIMESPEC = struct.Struct("@qq")
-#: SO_TIMESTAMPNS (Linux 35): the kernel stamps each datagram's arrival, so the
-#: latency counts the time a measurement waited for this process to wake up.
-#: Python's socket module does not always name it.
-_SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35 if sys.platform.startswith("linux") else None)
+_HEADER, _HEADER_AT = codec.field_struct(MSR_DTYPE, "send_seq", "refl_seq", "packet_size", "datagram_id")
+_SEQ_PAIR, _SEQ_PAIR_AT = codec.field_struct(CMD_DTYPE, "send_seq", "refl_seq")
+_STATE_QUALITY, _STATE_QUALITY_AT = codec.field_struct(MSR_DTYPE, "state", "quality")
+_POWER_CONTROL, _POWER_CONTROL_AT = codec.field_struct(MSR_DTYPE, "power", "control")
+_KRC_TIME, _KRC_TIME_AT = codec.field_struct(MSR_DTYPE, "timestamp")
+_SAMPLE_TIME, _SAMPLE_TIME_AT = codec.field_struct(MSR_DTYPE, "desired_msr_sample_time")
 _RX_BYTES = 4096  # larger datagrams arrive truncated and are dropped as wrong-size
 _CART_IMP_FLAGS = int(FLAGS_FOR_CONTROL[ControlMode.CART_IMP])
 _FLAGS_BY_CONTROL = [int(FLAGS_FOR_CONTROL.get(c, 0)) for c in ControlMode]
@@ -191,7 +185,7 @@ class FriLink:
         self._tx = bytearray(codec.CMD_SIZE)
         self._cmd = np.ndarray((), CMD_DTYPE, buffer=self._tx)
         self._cmd[...] = codec.new_command()
-        self._anc_size = socket.CMSG_SPACE(_TIMESPEC.size) if self._kernel_stamps else 0
+        self._anc_size = STAMP_ANCILLARY_BYTES if self._kernel_stamps else 0
         self._check = MeasurementCheck(
             self._rx, max_gap_cycles=max(1, round(self.limits.link_loss_timeout_s / FRI_MIN_CYCLE_S))
         )
@@ -256,13 +250,8 @@ class FriLink:
         except OSError as exc:
             sock.close()
             raise LinkError(f"cannot bind the FRI port {config.listen_host}:{config.listen_port}: {exc}") from None
-        self._kernel_stamps = False
-        if config.kernel_timestamps and _SO_TIMESTAMPNS is not None:
-            try:
-                sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
-                self._kernel_stamps = True
-            except OSError:
-                pass
+        # kernel arrival stamps: the latency counts the time a measurement waited for this process to wake up
+        self._kernel_stamps = config.kernel_timestamps and enable_kernel_timestamps(sock)
         sock.settimeout(config.recv_timeout_s)
         return sock
 
@@ -365,11 +354,9 @@ class FriLink:
             self.check_link_loss(time.monotonic())
             return False
         now_mono = time.monotonic()
-        if anc:
-            now_real = time.time()
-            sec, nsec = _TIMESPEC.unpack_from(anc[0][2])
-            stamp_real = sec + nsec * 1e-9
-            arrival = now_mono - (now_real - stamp_real)
+        stamp_real = kernel_stamp_s(anc) if anc else None
+        if stamp_real is not None:
+            arrival = now_mono - (time.time() - stamp_real)
         else:
             stamp_real = 0.0
             arrival = now_mono
@@ -377,7 +364,7 @@ class FriLink:
             self.stats.count(Counter.MALFORMED_SIZE)
             self.check_link_loss(now_mono)
             return False
-        krc_seq, _refl, size, datagram_id = _HEADER.unpack_from(self._rx)
+        krc_seq, _refl, size, datagram_id = _HEADER.unpack_from(self._rx, _HEADER_AT)
         if datagram_id != codec.MSR_DATAGRAM_ID or size != codec.MSR_SIZE:
             self.stats.count(Counter.MALFORMED_ID)
             self.check_link_loss(now_mono)
@@ -438,9 +425,9 @@ class FriLink:
         cycles = self._check.gap
         if cycles > 1:
             self.stats.count(Counter.LOST_MEASUREMENTS, cycles - 1)
-        self._krc_clock_s += cycles * _SAMPLE_TIME.unpack_from(rx, 148)[0]  # plausible: 1..100 ms
-        state, quality = _STATE_QUALITY.unpack_from(rx, 144)
-        power, control = _POWER_CONTROL.unpack_from(rx, 180)
+        self._krc_clock_s += cycles * _SAMPLE_TIME.unpack_from(rx, _SAMPLE_TIME_AT)[0]  # plausible: 1..100 ms
+        state, quality = _STATE_QUALITY.unpack_from(rx, _STATE_QUALITY_AT)
+        power, control = _POWER_CONTROL.unpack_from(rx, _POWER_CONTROL_AT)
         self.fri_state, self.quality, self.control, self.power = state, quality, control, power
         self._last_arrival = arrival
         self._last_msr_cart[:] = self._m_msr_cart
@@ -453,7 +440,7 @@ class FriLink:
                 flags |= SafetyFlag.LINK_LOST
 
         self.send_seq = (self.send_seq + 1) & 0xFFFF
-        _SEQ_PAIR.pack_into(self._tx, 0, self.send_seq, krc_seq)
+        _SEQ_PAIR.pack_into(self._tx, _SEQ_PAIR_AT, self.send_seq, krc_seq)
 
         krc_follows = state == FriState.CMD and power != 0  # the KRC executes what we send
         commanding = krc_follows and control == ControlMode.CART_IMP
@@ -639,7 +626,7 @@ class FriLink:
         m = self._msr
         s["cycle"] = self.cycle
         s["t_host_s"] = arrival
-        s["krc_time_s"] = _KRC_TIME.unpack_from(self._rx, 140)[0]
+        s["krc_time_s"] = _KRC_TIME.unpack_from(self._rx, _KRC_TIME_AT)[0]
         s["krc_seq"] = krc_seq
         # u16 on the wire, u8 in the sample: out-of-range values saturate
         s["fri_state"] = min(self.fri_state, 255)

@@ -1,10 +1,12 @@
 """FRI 1.0 codec against hand-built bytes at the offsets HARDWARE.md documents."""
+import re
 import struct
 
 import numpy as np
 import pytest
 
 from drivers.fri import codec
+from drivers.fri.plausibility import Implausible, MeasurementCheck
 
 PI_BYTES = bytes.fromhex("db0f4940")  # 0x40490FDB little-endian: float32 pi
 
@@ -37,6 +39,41 @@ CMD_OFFSETS = {
 def test_field_offsets_are_the_documented_ones(dtype, offsets):
     assert {name: dtype.fields[name][1] for name in dtype.names} == offsets
 
+
+
+def test_field_structs_read_at_the_documented_offsets():
+    # the link and the plausibility check read these fields at the dtype's offsets
+    for names, fmt, offset in [(("send_seq", "refl_seq", "packet_size", "datagram_id"), "<HHHH", 0),
+                               (("timestamp",), "<f", 140), (("state", "quality"), "<HH", 144),
+                               (("state", "quality", "desired_msr_sample_time"), "<HHf", 144),
+                               (("desired_msr_sample_time",), "<f", 148), (("power", "control"), "<HH", 180)]:
+        reader, at = codec.field_struct(codec.MSR_DTYPE, *names)
+        assert (reader.format, at) == (fmt, offset)
+    assert codec.field_struct(codec.CMD_DTYPE, "send_seq", "refl_seq")[1] == 0
+    buf = _golden_measurement()
+    reader, at = codec.field_struct(codec.MSR_DTYPE, "state", "quality", "desired_msr_sample_time")
+    assert reader.unpack_from(buf, at) == (2, 3, pytest.approx(0.001))
+    with pytest.raises(ValueError, match="safety_limits.*148"):
+        codec.field_struct(codec.MSR_DTYPE, "state", "quality", "safety_limits")  # not consecutive
+    with pytest.raises(ValueError, match="temperature"):
+        codec.field_struct(codec.MSR_DTYPE, "temperature")  # an array, not a scalar
+    assert codec.field_slots(codec.MSR_DTYPE, "msr_cart_pos") == slice(244 // 4, 244 // 4 + 12)
+
+
+def test_float_slots_are_the_f_fields_of_the_documented_format():
+    expected = []
+    for count, code in re.findall(r"(\d*)([HfiI])", codec.MSR_STRUCT_FORMAT):
+        expected += [code] * int(count or 1)
+    # 4-byte slots: an f, i or I fills one; two H share one
+    slots, half = [], False
+    for code in expected:
+        if code == "H":
+            if not half:
+                slots.append(False)
+            half = not half
+        else:
+            slots.append(code == "f")
+    np.testing.assert_array_equal(codec.float32_slots(codec.MSR_DTYPE), slots)
 
 def _golden_measurement() -> bytes:
     buf = bytearray(916)
@@ -137,11 +174,51 @@ def test_mirror_current_command_adds_the_fri_offsets():
     assert cmd["cart_pos"][3] == np.float32(0.002) and cmd["cart_pos"][0] == 1.0
 
 
-def test_random_bytes_of_the_right_size_never_crash_the_decoder():
+def test_fri_tcp_ft_order_swaps_torques_both_ways_and_in_batches():
+    fri = [1.0, 2.0, 3.0, 6.0, 5.0, 4.0]  # Fx Fy Fz Tz Ty Tx
+    np.testing.assert_array_equal(codec.wrench_from_tcp_ft(fri), [1, 2, 3, 4, 5, 6])
+    np.testing.assert_array_equal(codec.wrench_to_tcp_ft([1, 2, 3, 4, 5, 6]), fri)
+    batch = np.array([fri, [0, 0, -20.0, 0.5, 0.25, 0.125]], dtype=np.float32)
+    np.testing.assert_array_equal(codec.wrench_from_tcp_ft(batch), [[1, 2, 3, 4, 5, 6], [0, 0, -20, 0.125, 0.25, 0.5]])
+    np.testing.assert_array_equal(codec.wrench_to_tcp_ft(codec.wrench_from_tcp_ft(batch)), batch)
+
+
+def test_frames_are_row_major_rotation_then_position():
+    values = np.array([0, -1, 0, 0.5, 1, 0, 0, -0.2, 0, 0, 1, 0.9])
+    T = codec.frame_to_matrix(values)
+    np.testing.assert_array_equal(T, [[0, -1, 0, 0.5], [1, 0, 0, -0.2], [0, 0, 1, 0.9], [0, 0, 0, 1]])
+    np.testing.assert_array_equal(codec.matrix_to_frame(T), values)
+    np.testing.assert_array_equal(codec.frame_to_matrix(T), T)  # a 4x4 passes through
+    np.testing.assert_array_equal(codec.frame_to_matrix(T[:3]), T)
+    R, p = codec.frames_to_rotations_positions(np.stack([values, codec.matrix_to_frame(np.eye(4))]))
+    np.testing.assert_array_equal(R, [T[:3, :3], np.eye(3)])
+    np.testing.assert_array_equal(p, [[0.5, -0.2, 0.9], [0, 0, 0]])
+    for bad in (np.zeros(11), np.zeros((3, 3))):
+        with pytest.raises(ValueError, match="12 values"):
+            codec.frame_to_matrix(bad)
+
+
+@pytest.mark.parametrize("size,datagram_id,decode", [(916, 0x2006, codec.decode_measurement),
+                                                      (376, 0x1005, codec.decode_command)])
+def test_random_bodies_behind_a_valid_header_decode_to_their_own_bytes(size, datagram_id, decode):
+    """A valid header gets past the size and id checks, so every field of a random body is decoded:
+    the record must be the datagram's bytes at the documented offsets, whatever they hold (NaNs too)."""
     rng = np.random.default_rng(0)
-    for _ in range(500):
-        buf = rng.integers(0, 256, 916, dtype=np.uint8).tobytes()
-        try:
-            codec.decode_measurement(buf)
-        except codec.FriDecodeError:
-            pass
+    offsets = MSR_OFFSETS if size == 916 else CMD_OFFSETS
+    for _ in range(300):
+        buf = bytearray(rng.integers(0, 256, size, dtype=np.uint8).tobytes())
+        struct.pack_into("<4H", buf, 0, int(rng.integers(65536)), int(rng.integers(65536)), size, datagram_id)
+        rec = decode(bytes(buf))
+        assert codec.encode(rec.copy()) == bytes(buf)
+        for name, offset in offsets.items():
+            assert rec[name].tobytes() == bytes(buf[offset:offset + rec.dtype.fields[name][0].itemsize]), name
+
+
+def test_random_bodies_never_pass_or_crash_the_plausibility_check():
+    rng = np.random.default_rng(1)
+    rx = bytearray(916)
+    check = MeasurementCheck(rx, max_gap_cycles=10)
+    for _ in range(300):
+        rx[:] = rng.integers(0, 256, 916, dtype=np.uint8).tobytes()
+        struct.pack_into("<4H", rx, 0, int(rng.integers(65536)), 0, 916, 0x2006)
+        assert check.check() != Implausible.NONE
