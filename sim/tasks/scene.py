@@ -25,7 +25,7 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
-from sim.arm_physics import POSITION_BANDWIDTH_RAD_S
+from sim.joint_control import POSITION_BANDWIDTH_RAD_S
 from sim.kinematics import JOINT_COUNT, JOINT_MAX_TORQUE_NM
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
