@@ -2,20 +2,15 @@
 a mistaken range refused in one line, a domain-randomisation trial started, paused, resumed and
 finished from the panel, and a transfer trial whose robot target rollouts are judged in the
 outcome dialog."""
-import sys
 from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from browser import button, fill_number, open_panel, open_tab, take_control, wait_until  # noqa: E402
-from browser_extra import choose, only_client  # noqa: E402
-from conftest import ARTIFACTS  # noqa: E402
-from real_appliance import start_appliance  # noqa: E402
-
-from appliance.store import SessionStore  # noqa: E402
-from appliance.trials.trial_store import TrialStore  # noqa: E402
+from appliance.store import SessionStore
+from appliance.trials.trial_store import TrialStore
+from tests.support.browser import ARTIFACTS, button, fill_number, open_panel, open_tab, take_control, wait_until
+from tests.support.browser_extra import choose, only_client
+from tests.support.real_appliance import start_appliance
 
 
 @pytest.fixture(scope="module")
