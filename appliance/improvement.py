@@ -12,8 +12,11 @@ from __future__ import annotations
 import json
 import threading
 
+import numpy as np
+
 from appliance.api import MotionPreview, Progress, SessionReport, StrokeRequest
 from appliance.errors import UserError
+from appliance.events import abort_message
 from appliance.trials.emulator_runner import EmulatorStrokeRunner, stroke_points
 from appliance.trials.imitation import demo_arrays_from_episode
 from appliance.trials.planing_session import SESSION_KIND, PlaningSession, SessionSettings
@@ -83,6 +86,30 @@ class PanelSession:
     def report(self) -> SessionReport:
         return self.session.report()
 
+    # --- what the chip dialog shows beside the entry ------------------------------
+    def stroke_profile(self, stroke_index: int):
+        """The measured normal force of stroke ``stroke_index`` (0-based): (t_s from its start, newtons),
+        from its recorded episode; None when it has none."""
+        if not 0 <= stroke_index < len(self.session.strokes):
+            return None
+        episode_id = self.session.strokes[stroke_index].episode_id
+        if episode_id is None:
+            return None
+        arrays = demo_arrays_from_episode(self.app.episode_arrays(episode_id))
+        t = np.asarray(arrays["t_s"], dtype=float)
+        return t - t[0], np.asarray(arrays["normal_force_n"], dtype=float)
+
+    def stroke_problem(self, stroke_index: int) -> str:
+        """What went wrong in stroke ``stroke_index``, in the operator's words; "" when nothing did."""
+        if not 0 <= stroke_index < len(self.session.strokes):
+            return ""
+        details = self.session.strokes[stroke_index].details or {}
+        if details.get("aborted"):
+            return abort_message(_abort_state(details["aborted"]), "the stroke")
+        if details.get("stalled"):
+            return "the plane stalled in the wood during the stroke"
+        return ""
+
 
 def start(app, demo_id: int, board: str, settings: SessionSettings | None = None) -> PanelSession:
     """A new session imitating demonstration ``demo_id`` on ``board``."""
@@ -109,3 +136,12 @@ def summaries(app) -> list[SessionSummary]:
             strokes_done=len(session.weights()), strokes_total=session.total_strokes, finished=session.finished,
         ))
     return out
+
+
+def _abort_state(name: str):
+    from drivers.fri.link import TrajectoryState
+
+    try:
+        return TrajectoryState[str(name).upper()]
+    except KeyError:
+        return name

@@ -18,11 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from appliance.api import EpisodeInfo, LinkStatus, LiveState, Progress
+from appliance.api import BoardPreset, EpisodeInfo, EstopInfo, Event, LinkStatus, LiveState, MotionPreview, Progress
 from appliance.calibrate import wrist_frames
 from appliance.config import Config
 from appliance.errors import UserError
-from appliance.store import SessionStore
+from appliance.events import EventLog, LinkWatcher, abort_message, utc_now
+from appliance.store import FLAG_TAG, SessionStore, StoreError
 from calibration.errors import CalibrationError
 from calibration.frames import WristFrames
 from calibration.store import latest_calibration
@@ -63,6 +64,43 @@ def _episode_summary_of(path: str, _size: int, _mtime_ns: int) -> tuple[float, f
     return float(ep.t_s[-1] - ep.t_s[0]), peak
 
 
+class ExportProgress:
+    """The export's progress callback: accepts the exporters' ``(i, n, message)`` and the
+    API's ``(fraction, message)`` (appliance.api.Progress), and hands the API's shape on."""
+
+    def __init__(self, progress: Progress | None):
+        self._progress = progress
+
+    def __call__(self, *args) -> None:
+        if self._progress is None:
+            return
+        if len(args) == 3:
+            done, total, message = args
+            fraction = float(done) / total if total else 1.0
+        elif len(args) == 2:
+            fraction, message = args
+        else:
+            raise TypeError(f"export progress takes (fraction, message) or (i, n, message), got {args!r}")
+        self._progress(min(max(float(fraction), 0.0), 1.0), str(message))
+
+
+class DemonstratorProgress:
+    """The scripted demonstrator's ``(phase, fraction of the phase)`` as one rising fraction of the
+    whole demonstration for ``progress(fraction, message)`` (carry and set down, the stroke, the lift)."""
+
+    SPANS = {"carry": (0.0, 0.2), "set down": (0.2, 0.25), "stroke": (0.25, 0.9), "lift": (0.9, 1.0),
+             "done": (1.0, 1.0)}
+
+    def __init__(self, progress: Progress):
+        self._progress = progress
+        self.fraction = 0.0
+
+    def __call__(self, phase: str, fraction: float) -> None:
+        low, high = self.SPANS.get(phase, (self.fraction, self.fraction))
+        self.fraction = max(self.fraction, low + (high - low) * min(max(float(fraction), 0.0), 1.0))
+        self._progress(self.fraction, phase)
+
+
 def free_udp_port(host: str = "127.0.0.1") -> int:
     """A UDP port free on ``host`` right now (the emulator needs the link's
     port before the link binds it)."""
@@ -88,6 +126,10 @@ class Appliance:
         self.calibration = None  # calibration.store.CalibrationRecord in use
         self.ft_bias = np.zeros(6)  # host tare, sensor frame [fx fy fz tx ty tz] N / Nm
         self.message = ""  # the last refusal or fault, for the operator
+        self.event_log = EventLog()
+        self.watcher: LinkWatcher | None = None
+        self._estop: EstopInfo | None = None
+        self._recording_flags: dict | None = None  # {"episode_id", "flags"} of a demonstration being recorded
 
     @property
     def uses_emulator(self) -> bool:
@@ -133,6 +175,7 @@ class Appliance:
             self.recovered = recover_all(self.data_dir, self.store)
             self.recorder = Recorder(self.data_dir, self.store, compensator=self._compensator())
             self.load_calibration()
+            self._start_watcher(limits)
         except (LinkError, OSError) as exc:
             self.stop()
             raise UserError(f"cannot start the link on {robot.listen_host}:{listen_port}: {exc}") from None
@@ -142,6 +185,26 @@ class Appliance:
                 raise UserError(str(exc)) from None
             raise
         return self
+
+    def _start_watcher(self, limits) -> None:
+        self.watcher = LinkWatcher(
+            self.event_log, self.client.status, self._latest_safety_flags, limits.link_loss_timeout_s,
+            limits.stop_force_n, on_mode_left=self._mode_left, on_link_estop=self._link_estop,
+        ).start()
+        for report in self.recovered:
+            self.event_log.add("recovery", f"recovered the unfinished recording {report.path.name} "
+                                           f"({report.messages} messages; the original bytes are kept as "
+                                           f"{report.partial_path.name})", "warning")
+        where = "the emulator" if self.uses_emulator else "the KRC"
+        self.event_log.add("appliance", f"the appliance started on {where}")
+
+    def _latest_safety_flags(self) -> int:
+        recent = self.client.latest_samples(50)
+        return int(np.bitwise_or.reduce(recent["safety_flags"])) if len(recent) else 0
+
+    def _require_running(self) -> None:
+        if self.client is None or self.store is None or self.recorder is None:
+            raise UserError("the appliance is stopped: start it again (appliance serve)")
 
     def _ft_connection(self) -> FtConnection | None:
         sensor = self.config.sensor
@@ -175,23 +238,74 @@ class Appliance:
         return EmulatorControl(*self.emulator.control_address, timeout_s=5.0)
 
     # --- robot -------------------------------------------------------------
-    def set_mode(self, mode: str) -> None:
+    def set_mode(self, mode: str, who: str = "") -> None:
         names = {"monitor": LinkMode.MONITOR, "hold": LinkMode.HOLD, "teach": LinkMode.TEACH}
         if mode not in names:
             raise UserError(f"unknown mode {mode!r}: use monitor, hold or teach")
+        self._require_running()
+        before = self.client.status().mode
+        if before == LinkMode.STOPPED:
+            raise UserError(f"the e-stop is latched ({self._estop_words()}): reset it first")
+        self.watcher.expect(names[mode])
         try:
             self.client.set_mode(names[mode])
         except LinkCommandError as exc:
             raise UserError(str(exc)) from None
+        if before != names[mode]:
+            self.event_log.add("mode", f"mode {mode}", who=who)
 
-    def estop(self) -> None:
+    def estop(self, who: str = "", why: str = "") -> None:
+        self._require_running()
+        already = self.client.status().mode == LinkMode.STOPPED
+        self.watcher.expect(LinkMode.STOPPED)
         self.client.estop()
+        if not already:
+            self._estop = EstopInfo(who or "unknown", why or "the STOP button", utc_now())
+            self.event_log.add("estop", f"E-STOP: {self._estop.why}; the arm holds where it is", "error", who=who)
 
-    def reset(self) -> None:
+    def reset(self, who: str = "") -> None:
+        self._require_running()
+        stopped = self.client.status().mode == LinkMode.STOPPED
+        self.watcher.expect(LinkMode.HOLD)
         try:
             self.client.reset()
         except LinkCommandError as exc:
             raise UserError(str(exc)) from None
+        if stopped:
+            self.event_log.add("estop", "e-stop reset: the arm holds", who=who)
+        self._estop = None
+
+    def estop_info(self) -> EstopInfo | None:
+        """Who latched the e-stop, why and when; None while it is not latched."""
+        if self.client is None or self.client.status().mode != LinkMode.STOPPED:
+            return None
+        return self._estop or EstopInfo("unknown", "the e-stop is latched", "")
+
+    def _estop_words(self) -> str:
+        info = self.estop_info()
+        return "latched" if info is None else f"{info.why}, by {info.who}"
+
+    def _link_estop(self, why: str) -> None:
+        self._estop = EstopInfo("the link's safety guard", why, utc_now())
+
+    def _mode_left(self, old: LinkMode, new: LinkMode, cause: str) -> None:
+        """The link changed the mode by itself: flag a demonstration whose arm left teach mode."""
+        watch = self._recording_flags
+        if watch is None or old != LinkMode.TEACH:
+            return
+        flag = f"the arm left teach mode while recording ({cause})"
+        if flag not in watch["flags"]:
+            watch["flags"].append(flag)
+            self.event_log.add("recording", f"episode {watch['episode_id']}: {flag}; the recording goes on but is "
+                                            "flagged (left out of imitation and exports): stop it and record again",
+                               "warning")
+
+    # --- events ---------------------------------------------------------------
+    def events(self, since: int = 0) -> list[Event]:
+        return self.event_log.since(since)
+
+    def log_event(self, kind: str, message: str, level: str = "info", who: str = "") -> Event:
+        return self.event_log.add(kind, message, level, who)
 
     def _wrist_frames(self) -> WristFrames:
         try:
@@ -230,6 +344,7 @@ class Appliance:
     def execute(self, points: np.ndarray, timeout_s: float | None = None) -> "LinkClient.status":
         """Check and stream a trajectory, then wait until it ends. Raises
         UserError naming the violated limit, or why the motion stopped early."""
+        self._require_running()
         try:
             trajectory_id = self.client.execute(points)
         except TrajectoryRejected as exc:
@@ -247,17 +362,16 @@ class Appliance:
                 "the trajectory to end",
             )
         except LinkCommandError as exc:
+            self.watcher.expect(LinkMode.HOLD)
             self.client.set_mode(LinkMode.HOLD)
             raise UserError(f"motion did not finish: {exc}; the robot holds") from None
         if st.trajectory_state != TrajectoryState.DONE:
-            self.message = f"motion stopped early ({st.trajectory_state.name.lower()}); the robot holds"
+            self.message = abort_message(st.trajectory_state)
             raise UserError(self.message)
         return st
 
     def preview(self, points: np.ndarray, description: str):
         """What a motion will do, for the operator's confirmation."""
-        from appliance.api import MotionPreview
-
         return MotionPreview(
             description=description,
             duration_s=float(points["t_s"][-1]) if len(points) else 0.0,
@@ -300,14 +414,23 @@ class Appliance:
         """The guided tool-load calibration (appliance/calibrate.py) with default settings."""
         from appliance.calibrate import run_calibration
 
+        self._require_running()
         report = (lambda event: progress(event.fraction, event.message)) if progress else None
-        return run_calibration(self, self._wrist, self.data_dir, progress=report).summary()
+        try:
+            summary = run_calibration(self, self._wrist, self.data_dir, progress=report).summary()
+        except UserError as exc:
+            self.event_log.add("calibration", f"calibration failed: {exc}", "error")
+            raise
+        self.event_log.add("calibration", f"calibration saved: tool {summary['mass_kg']:.3g} kg "
+                                          f"({Path(summary['file']).name})")
+        return summary
 
     # --- recording ------------------------------------------------------------
     def start_recording(
         self, name: str = "", task: str = "", board: str = "", kind: str = "demonstration", metadata: dict | None = None
     ) -> int:
         """Start an episode (a kinesthetic demonstration or a rollout); returns its id."""
+        self._require_running()
         if self.recorder.recording:
             raise UserError("a recording is already running: stop it first")
         meta = dict(metadata or {})
@@ -320,6 +443,16 @@ class Appliance:
             raise UserError(str(exc)) from None
         if name:
             self.store.label_episode(handle.id, name)
+        if kind == "demonstration":
+            self._recording_flags = {"episode_id": handle.id, "flags": []}
+            mode = self.client.status().mode
+            if mode != LinkMode.TEACH:
+                flag = f"recorded while the arm was in {mode.name.lower()} mode, not teach"
+                self._recording_flags["flags"].append(flag)
+                self.event_log.add("recording", f"episode {handle.id}: {flag}: it is flagged (left out of "
+                                                "imitation and exports); switch to Teach to demonstrate", "warning")
+            else:
+                self.event_log.add("recording", f"recording episode {handle.id}")
         return handle.id
 
     def add_event(self, kind: str, data: dict | None = None) -> None:
@@ -327,39 +460,70 @@ class Appliance:
             self.recorder.add_event(kind, data)
 
     def stop_recording(self) -> EpisodeInfo:
+        self._require_running()
         if not self.recorder.recording:
             raise UserError("no recording is running")
         episode_id = self.recorder.episode.id
+        watch, self._recording_flags = self._recording_flags, None
         try:
             self.recorder.stop()
         except RecordingError as exc:
             raise UserError(str(exc)) from None
-        return self.episode_info(episode_id)
+        if watch is not None and watch["flags"]:
+            self.flag_episode(episode_id, *watch["flags"])
+        info = self.episode_info(episode_id)
+        if info.kind == "demonstration":
+            flagged = f", FLAGGED: {'; '.join(info.flags)}" if info.flags else ""
+            self.event_log.add("recording", f"saved episode {episode_id} ({info.duration_s:.1f} s){flagged}",
+                               "warning" if info.flags else "info")
+        return info
+
+    def flag_episode(self, episode_id: int, *flags: str) -> None:
+        """Mark an episode as not an ordinary recording (kept, listed, left out of imitation and default exports)."""
+        row = self._row(episode_id)
+        tags = list(row.tags) + [FLAG_TAG + f for f in flags if f and FLAG_TAG + f not in row.tags]
+        self.store.label_episode(episode_id, row.name, tags=tags)
+
+    def _row(self, episode_id: int):
+        self._require_running()
+        try:
+            return self.store.get_episode(episode_id)
+        except StoreError:
+            raise UserError(f"there is no episode {episode_id}") from None
 
     def episode_info(self, episode_id: int) -> EpisodeInfo:
-        row = self.store.get_episode(episode_id)
+        row = self._row(episode_id)
         duration, peak = _episode_summary(row.path)
         return EpisodeInfo(
             episode_id=row.id, kind=row.kind, name=row.name, task=row.task, board=row.board,
-            started_at=row.started_at, duration_s=duration, peak_force_n=peak, path=row.path,
+            started_at=row.started_at, duration_s=duration, peak_force_n=peak, path=row.path, flags=row.flags,
         )
 
     def episodes(self, kind: str | None = None) -> list[EpisodeInfo]:
-        return [self.episode_info(row.id) for row in self.store.list_episodes(kind=kind)]
+        """The finished episodes (one being recorded is listed once it is saved)."""
+        self._require_running()
+        return [self.episode_info(row.id) for row in self.store.list_episodes(kind=kind) if row.status != "recording"]
 
     def episode_arrays(self, episode_id: int):
         """The episode as aligned arrays (recorder.reader.Episode)."""
-        row = self.store.get_episode(episode_id)
+        row = self._row(episode_id)
         try:
             return load_episode(row.path)
         except EpisodeReadError as exc:
             raise UserError(f"episode {episode_id} cannot be read: {exc}") from None
 
-    def delete_episode(self, episode_id: int) -> None:
+    def delete_episode(self, episode_id: int, who: str = "") -> None:
+        row = self._row(episode_id)
         self.store.delete_episode(episode_id)
+        self.event_log.add("store", f"deleted episode {episode_id} ({row.name or row.kind}); its file is kept",
+                           who=who)
 
     # --- state for the panel ----------------------------------------------------
     def link_status(self) -> LinkStatus:
+        if self.client is None:
+            return LinkStatus(fri_state="OFF", quality="-", mode="off", connected=False, cycles=0, deadline_misses=0,
+                              latency_p99_us=float("nan"), ft_status="-", ft_samples_missing=0,
+                              message="the appliance is stopped")
         st = self.client.status()
         stats = st.stats
         return LinkStatus(
@@ -373,9 +537,16 @@ class Appliance:
             ft_status="ok" if st.ft_connected else (st.ft_error or "no sensor"),
             ft_samples_missing=stats["ft_missing"],
             message=self.message or st.error,
+            ft_valid_pct=self._ft_valid_pct() if st.ft_connected else float("nan"),
         )
 
+    def _ft_valid_pct(self) -> float:
+        recent = self.client.latest_samples(int(1000.0 / self.config.robot.cycle_ms))
+        return 100.0 * float(recent["ft_valid"].mean()) if len(recent) else float("nan")
+
     def live_state(self) -> LiveState | None:
+        if self.client is None or self.recorder is None:
+            return None
         recent = self.client.latest_samples(20)
         if len(recent) == 0:
             return None
@@ -394,9 +565,10 @@ class Appliance:
             _, comp_base = self.recorder.compensator.compensate(valid["ft_wrench"][-1:], frames[-1:, :, :3])
             wrench_base = comp_base[0]
         return LiveState(t_s=float(last["t_host_s"]), q_rad=last["msr_jnt_pos"].copy(), tcp_pose=tcp,
-                         wrench_base=wrench_base, tcp_speed_m_s=speed)
+                         wrench_base=wrench_base, tcp_speed_m_s=speed, wrench_valid=bool(len(valid)))
 
     def recent_samples(self, seconds: float) -> np.ndarray:
+        self._require_running()
         return self.client.latest_samples(int(seconds * 1000.0 / self.config.robot.cycle_ms))
 
     # --- emulator-only conveniences -------------------------------------------
@@ -418,27 +590,46 @@ class Appliance:
         """Emulator only: the virtual demonstrator guides the arm in teach mode
         through one planing stroke on ``board`` while it is recorded."""
         from sim.demonstrator import DemonstratorError, ScriptedDemonstrator
+        from sim.planing import preset
 
+        from sim.planing import PlaningInputError
+
+        try:
+            preset(board)
+        except PlaningInputError as exc:
+            raise UserError(str(exc)) from None
         control = self.emulator_control()
         self.set_mode("teach")
         self.wait_connected()
-        self.start_recording(name or f"scripted {board}", "planing", board,
-                             metadata={"demonstrator": "scripted", "seed": seed})
-        report = (lambda phase, fraction: progress(fraction, phase)) if progress else None
+        episode_id = self.start_recording(name or f"scripted {board}", "planing", board,
+                                          metadata={"demonstrator": "scripted", "seed": seed})
+        report = DemonstratorProgress(progress) if progress else None
         try:
             summary = ScriptedDemonstrator(control, board, seed=seed,
                                            in_teach=lambda: self.client.status().mode == LinkMode.TEACH).run(report)
         except (DemonstratorError, ValueError) as exc:
-            self.stop_recording()
-            self.set_mode("hold")
-            raise UserError(f"the scripted demonstration failed: {exc}") from None
-        info = self.stop_recording()
+            self._end_failed_demonstration(episode_id, f"the demonstration failed: {exc}")
+            raise UserError(f"the scripted demonstration failed: {exc}; episode {episode_id} is kept, flagged "
+                            "and left out of imitation and exports") from None
         if self.client.status().mode == LinkMode.STOPPED:
-            self.message = "the demonstration latched the e-stop (measured force beyond the stop limit)"
-            raise UserError(f"{self.message}; episode {info.episode_id} is kept, reset the e-stop to go on")
-        self.store.label_episode(info.episode_id, info.name, tags=["scripted", f"stroke:{(summary.get('stroke') or {}).get('outcome', 'none')}"])
+            self._end_failed_demonstration(episode_id, "the e-stop latched during the demonstration")
+            self.message = f"the demonstration latched the e-stop ({self._estop_words()})"
+            raise UserError(f"{self.message}; episode {episode_id} is kept and flagged: reset the e-stop to go on")
+        outcome = (summary.get("stroke") or {}).get("outcome", "none")
+        row = self._row(episode_id)
+        self.store.label_episode(episode_id, row.name, tags=list(row.tags) + ["scripted", f"stroke:{outcome}"])
+        info = self.stop_recording()
         self.set_mode("hold")
         return info
+
+    def _end_failed_demonstration(self, episode_id: int, why: str) -> None:
+        if self._recording_flags is not None:
+            self._recording_flags["flags"].append(why)
+        info = self.stop_recording()
+        self.event_log.add("recording", f"scripted demonstration: {why}; episode {info.episode_id} is kept and "
+                                        "flagged", "error")
+        if self.client.status().mode != LinkMode.STOPPED:
+            self.set_mode("hold")
 
     # --- improvement sessions (the panel's Improve tab) ------------------------
     def start_improvement(self, demo_id: int, board: str):
@@ -458,18 +649,46 @@ class Appliance:
 
     # --- export -----------------------------------------------------------------
     def export(self, fmt: str, out_dir: str, episode_ids: list[int] | None, progress: Progress | None = None) -> str:
-        from recorder.export import export_episodes, no_progress
+        """Export episodes (default: every unflagged one; flagged ones only when chosen) to ``out_dir``."""
+        from recorder.export import export_episodes
 
-        rows = self.store.list_episodes() if not episode_ids else [self.store.get_episode(i) for i in episode_ids]
-        if not rows:
-            raise UserError("no episodes to export")
+        self._require_running()
+        if episode_ids:
+            rows = [self._row(i) for i in episode_ids]
+        else:
+            every = self.store.list_episodes()
+            rows = [r for r in every if not r.flags]
+            if not rows:
+                left = len(every) - len(rows)
+                raise UserError("no episodes to export" + (f" ({left} flagged ones are left out unless chosen)"
+                                                           if left else ""))
         try:
-            export_episodes([r.path for r in rows], out_dir, fmt, progress=progress or no_progress)
+            export_episodes([r.path for r in rows], out_dir, fmt, progress=ExportProgress(progress))
         except (ValueError, OSError) as exc:
+            self.event_log.add("export", f"export failed: {exc}", "error")
             raise UserError(f"export failed: {exc}") from None
+        self.event_log.add("export", f"exported {len(rows)} episode(s) as {fmt} to {out_dir}")
         return str(out_dir)
 
+    # --- previews and boards ----------------------------------------------------
+    def preview_action(self, action: str, **params) -> MotionPreview:
+        """What a panel action will do before it is confirmed (appliance/previews.py)."""
+        from appliance import previews
+
+        self._require_running()
+        return previews.preview_action(self, action, **params)
+
+    def board_presets(self) -> list[BoardPreset]:
+        from sim.planing import BOARD_PRESETS
+
+        return [BoardPreset(b.name, f"{b.species.name}, {100 * b.length_m:.0f} x {100 * b.width_m:.0f} cm, "
+                                    f"{b.moisture_pct:g} % moisture, blade {b.blade_projection_mm:g} mm")
+                for b in BOARD_PRESETS.values()]
+
     def stop(self) -> None:
+        if self.watcher is not None:
+            self.watcher.stop()
+            self.watcher = None
         if self.recorder is not None and self.recorder.recording:
             try:
                 self.recorder.stop({"stopped_by": "appliance shutdown"})

@@ -118,6 +118,9 @@ class StoreError(RuntimeError):
     """A store operation that cannot be done (unknown id, bad value, newer schema)."""
 
 
+FLAG_TAG = "flag:"  # an episode tag that marks it as not an ordinary recording (with the reason)
+
+
 def utc_now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="microseconds")
 
@@ -138,6 +141,12 @@ class EpisodeRow:
     name: str
     tags: list
     deleted_at: str | None
+
+    @property
+    def flags(self) -> tuple[str, ...]:
+        """Why the episode is not an ordinary one (tags "flag:..."): left out of imitation and
+        default exports."""
+        return tuple(t[len(FLAG_TAG):] for t in self.tags if t.startswith(FLAG_TAG))
 
 
 @dataclass(frozen=True)

@@ -54,6 +54,9 @@ class ImprovementSession(Protocol):
     def progress(self) -> SessionProgress: ...
     def weights(self) -> list[ChipEntry]: ...
     def report(self) -> SessionReport: ...
+    # what the chip dialog shows beside the entry
+    def stroke_profile(self, stroke_index: int): ...  # (t_s, normal_force_n) of the stroke's recording, or None
+    def stroke_problem(self, stroke_index: int) -> str: ...  # what went wrong in the stroke, "" when nothing
 
 
 class ImprovementApi(Protocol):

@@ -3,13 +3,18 @@
 ``Panel(api, host, port, require_token, data_dir).start()`` serves it and
 prints its URL; ``stop()`` ends it. Every client first passes the token gate
 (``ui.access``), then gets its own controls (``client.gui``/``client.scene``):
-the status bar and live view, take/release control, and the tabs.
+the status bar and live view, take/release/request control, and the tabs.
+Panel-wide: the live updater (one poll for every client), the event log,
+the improvement session every client follows (``ui.session_hub``), and the
+lists every client refreshes when the store changed.
 """
 from __future__ import annotations
 
+import datetime as _dt
 import logging
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import mujoco
@@ -20,6 +25,7 @@ from ui.access import TokenGate, load_or_create_token, token_required
 from ui.client_context import ClientContext, MotionTracker
 from ui.control import ControlArbiter
 from ui.live import LiveUpdater, LiveView
+from ui.session_hub import SessionHub
 from ui.tab_datasets import build_datasets_tab
 from ui.tab_demos import build_demos_tab
 from ui.tab_improve import build_improve_tab
@@ -29,6 +35,8 @@ log = logging.getLogger(__name__)
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "sim" / "models" / "scene_planing.xml"
 LOGIN_FAILURE_DELAY_S = 1.0  # slows guessing; runs on the callback pool, not the event loop
+STORE_EVENT_KINDS = ("recording", "store", "recovery", "session", "appliance")  # events after which lists are refreshed
+STOP_NOTICE_S = 0.5  # time for the "appliance stopped" banner to reach the browsers before the server closes
 
 
 class PanelError(UserError):
@@ -67,10 +75,14 @@ class Panel:
         self.motions = MotionTracker()
         self.arbiter = ControlArbiter(api, motion_running=lambda: self.motions.running)
         self.updater = LiveUpdater(api, scene_hz=scene_hz)
+        self.updater.on_events = self._events_arrived
+        self.hub = SessionHub()
         self._sessions: dict[int, ClientSession] = {}
         self._lock = threading.Lock()
         self.server: viser.ViserServer | None = None
         self._held = 0
+        self._refresher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="panel-lists")
+        self.stopping = False
 
     @property
     def port(self) -> int:
@@ -95,14 +107,53 @@ class Panel:
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         self.arbiter.on_change(self._control_changed)
+        self.arbiter.request_listeners.append(self._control_requested)
         self.updater.start()
         self._print(f"panel: {self.url}" + (" (access token required)" if self.gate.required else ""))
         return self
 
     def stop(self) -> None:
+        """Tell every browser the appliance stopped, then end the updater and the server."""
+        if self.stopping:
+            return
+        self.stopping = True
         self.updater.stop()
+        at = _dt.datetime.now().strftime("%H:%M:%S")
+        for session in self.sessions():
+            try:
+                session.appliance_stopped(at)
+            except Exception:  # noqa: BLE001 - a browser going away must not stop the shutdown
+                log.debug("could not tell client %s", session.client.client_id, exc_info=True)
+        self._refresher.shutdown(wait=True, cancel_futures=True)
         if self.server is not None:
+            if self._sessions:
+                time.sleep(STOP_NOTICE_S)
             self.server.stop()
+
+    def sessions(self) -> list["ClientSession"]:
+        with self._lock:
+            return list(self._sessions.values())
+
+    def _events_arrived(self, new) -> None:
+        """New events from the appliance: warnings and errors are told to every browser at once;
+        after a change of the store, every browser's lists are refreshed (off the updater's thread)."""
+        for event in new:
+            if event.level != "info":
+                for session in self.sessions():
+                    session.tell(event)
+        if any(e.kind in STORE_EVENT_KINDS for e in new) and not self.stopping:
+            self._refresher.submit(self._refresh_lists)
+
+    def _refresh_lists(self) -> None:
+        for session in self.sessions():
+            if self.stopping:
+                return
+            session.refresh_lists()
+
+    def _control_requested(self, owner: int, requester: int) -> None:
+        session = self._sessions.get(owner)
+        if session is not None:
+            session.ask_to_grant(requester)
 
     def session(self, client_id: int) -> "ClientSession | None":
         return self._sessions.get(client_id)
@@ -117,6 +168,7 @@ class Panel:
         with self._lock:
             self._sessions.pop(client.client_id, None)
         self.updater.remove(client.client_id)
+        self.hub.forget(client.client_id)
         try:
             if self.arbiter.client_left(client.client_id):
                 self._held += 1
@@ -125,9 +177,7 @@ class Panel:
             log.exception("could not put the robot into hold after client %s left", client.client_id)
 
     def _control_changed(self, _owner) -> None:
-        with self._lock:
-            sessions = list(self._sessions.values())
-        for session in sessions:
+        for session in self.sessions():
             session.control_changed()
 
 
@@ -141,6 +191,8 @@ class ClientSession:
         self.view: LiveView | None = None
         self._take = None
         self._release = None
+        self._request = None
+        self._requested = False
 
     @property
     def admitted(self) -> bool:
@@ -176,10 +228,15 @@ class ClientSession:
         gui = client.gui
         view = LiveView(ctx, panel.model, panel.updater.window.seconds)
         ctx.after_action = lambda: panel.updater.refresh_status(view)
+        ctx.hub = panel.hub
         with gui.add_folder("Control", order=0.5):
+            self._control_text = gui.add_markdown("")
             self._take = gui.add_button("Take control")
+            self._request = gui.add_button("Request control", visible=False,
+                                           hint="ask the browser in control to hand it over")
             self._release = gui.add_button("Release control", visible=False)
         self._take.on_click(ctx.guard(lambda: panel.arbiter.take(client.client_id)))
+        self._request.on_click(ctx.guard(self._ask_for_control))
         self._release.on_click(ctx.guard(lambda: panel.arbiter.release(client.client_id)))
         tabs = gui.add_tab_group(order=2)
         build_robot_tab(ctx, tabs.add_tab("Robot"))
@@ -191,10 +248,74 @@ class ClientSession:
         panel.updater.add(client.client_id, view)
         panel.updater.refresh_status(view)
 
+    def _ask_for_control(self) -> None:
+        if self.panel.arbiter.request(self.client.client_id):
+            return
+        self._requested = True
+        self.control_changed()
+        self.client.add_notification("Control", f"asked browser {self.panel.arbiter.owner} for control",
+                                     auto_close_seconds=5.0)
+
+    def ask_to_grant(self, requester: int) -> None:
+        """The controlling browser: a watcher asks for control."""
+        gui = self.client.gui
+        modal = gui.add_modal(f"Browser {requester} asks for control")
+        with modal:
+            gui.add_markdown(f"Browser {requester} asks to take over control of the robot. Granting it makes "
+                             "this browser read-only.")
+            grant = gui.add_button("Grant control", color="green")
+            refuse = gui.add_button("Keep control")
+
+        def do_grant() -> None:
+            modal.close()
+            self.panel.arbiter.grant(self.client.client_id, requester)
+            self.panel.api.log_event("control", f"control handed to browser {requester}", who=self.ctx.who)
+
+        def do_refuse() -> None:
+            modal.close()
+            self.panel.arbiter.refuse(self.client.client_id, requester)
+
+        grant.on_click(self.ctx.guard(do_grant))
+        refuse.on_click(self.ctx.guard(do_refuse))
+
     def control_changed(self) -> None:
         if self.ctx is None:
             return
+        arbiter = self.panel.arbiter
         mine = self.ctx.has_control
-        self._take.visible = not mine
+        if mine or arbiter.owner is None or self.client.client_id not in arbiter.requests:
+            self._requested = False
+        self._take.visible = arbiter.owner is None
+        self._request.visible = arbiter.owner is not None and not mine
+        self._request.disabled = self._requested
         self._release.visible = mine
+        text = ("This browser has control." if mine else
+                "Nobody has control: take it to operate the robot." if arbiter.owner is None else
+                f"Browser {arbiter.owner} has control; this browser watches"
+                + (" (control requested)." if self._requested else "."))
+        if self._control_text.content != text:
+            self._control_text.content = text
         self.ctx.control_changed()
+
+    def tell(self, event) -> None:
+        """A warning or an error from the appliance, told to this browser at once."""
+        if self.ctx is None:
+            return
+        title = "E-STOP" if event.kind == "estop" else ("Error" if event.level == "error" else "Warning")
+        self.client.add_notification(title, event.message, color="red" if event.level == "error" else "orange",
+                                     with_close_button=True)
+
+    def refresh_lists(self) -> None:
+        if self.ctx is None:
+            return
+        for listener in list(self.ctx.episode_listeners):
+            listener()
+
+    def appliance_stopped(self, at: str) -> None:
+        if self.view is None:
+            return
+        self.view.stopped_at = at
+        self.view.show_banner()
+        self.ctx.set_stopped(True)
+        for handle in (self._take, self._request, self._release, self.view.stop):
+            handle.disabled = True

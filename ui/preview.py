@@ -1,48 +1,38 @@
-"""The MotionPreview shown before any action that moves the robot.
+"""The MotionPreview shown before any action that moves (or frees) the robot.
 
-When the API offers ``preview_action(action, **params) -> MotionPreview`` the
-numbers come from the appliance (the same pre-motion checks as the CLI);
-otherwise the panel can only describe the action, and says the numbers are
-not known rather than inventing them.
+The numbers come from the appliance (``preview_action``: the same plans and
+limits the action runs with); a quantity that depends on the operator (how
+long a hand guides the arm in teach mode) is said in words in the preview's
+details, never invented.
 """
 from __future__ import annotations
 
 import math
 
 from appliance.api import MotionPreview
-
-_DESCRIPTIONS = {
-    "mode:hold": "Hold: Cartesian impedance around the current pose.",
-    "mode:teach": "Teach: gravity compensation, zero stiffness; the arm follows a hand.",
-    "mode:monitor": "Monitor: the arm keeps its commanded position.",
-    "calibrate": "Guided F/T calibration: the arm moves through the calibration poses.",
-    "scripted_demonstrator": "Scripted demonstrator: the arm is pushed through a planing stroke in teach mode.",
-}
+from ui.format import explain, sig, table_html
 
 
 def motion_preview(api, action: str, **params) -> MotionPreview:
-    """The preview for ``action`` from the API when it can, else a description only."""
-    preview = getattr(api, "preview_action", None)
-    if callable(preview):
-        return preview(action, **params)
-    return MotionPreview(
-        description=_DESCRIPTIONS.get(action, action),
-        duration_s=math.nan,
-        path_length_m=math.nan,
-        peak_force_n=math.nan,
-    )
+    """The appliance's preview of ``action`` ("mode:teach", "calibrate", "scripted_demonstrator", ...)."""
+    return api.preview_action(action, **params)
 
 
-def _number(value: float, unit: str, digits: int) -> str:
-    return "not known" if value is None or math.isnan(value) else f"{value:.{digits}f} {unit}"
+def _number(value: float, unit: str) -> str | None:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return None
+    return f"{sig(value)} {unit}"
 
 
-def preview_markdown(p: MotionPreview) -> str:
-    """The preview as the modal's text."""
-    return (
-        f"{p.description}\n\n"
-        f"| | |\n|---|---|\n"
-        f"| duration | {_number(p.duration_s, 's', 1)} |\n"
-        f"| trajectory length | {_number(p.path_length_m, 'm', 3)} |\n"
-        f"| peak force | {_number(p.peak_force_n, 'N', 1)} |\n"
-    )
+def preview_html(p: MotionPreview) -> str:
+    """The preview as the modal's text: what, how long, how far, how hard, and the limits."""
+    details = dict(p.details)
+    rows = []
+    for label, value, unit in (("duration", p.duration_s, "s"), ("trajectory length", p.path_length_m, "m"),
+                               ("peak force", p.peak_force_n, "N")):
+        text = _number(value, unit)
+        if text is None:
+            text = details.pop(label, None) or details.pop(label.split()[-1], None) or "-"
+        rows.append((label, text))
+    rows += list(details.items())
+    return f'<p style="font-size:0.9em">{explain(p.description)}</p>' + table_html(("", ""), rows)

@@ -1,4 +1,8 @@
-"""Datasets tab: choose episodes, export (LeRobot / HDF5 / CSV) with progress, download."""
+"""Datasets tab: choose episodes, export (LeRobot / HDF5 / CSV) with progress, download.
+
+The checklist follows the store (it is rebuilt when episodes come or go);
+flagged episodes (a demonstration whose arm left teach mode, a failed one)
+are listed unticked: they are exported only when chosen."""
 from __future__ import annotations
 
 import io
@@ -26,11 +30,16 @@ def archive_bytes(path: Path) -> tuple[str, bytes]:
     return f"{path.name}.zip", buffer.getvalue()
 
 
+def check_label(e) -> str:
+    kind = "" if e.kind == "demonstration" else f" · {e.kind}"
+    return f"{e.episode_id}: {e.name}{kind}" + (" (flagged)" if e.flags else "")
+
+
 def build_datasets_tab(ctx: ClientContext, tab) -> None:
     gui, api = ctx.client.gui, ctx.api
-    state: dict = {"path": None, "checks": {}}
+    state: dict = {"path": None, "checks": {}, "listed": None, "folder": None}
     with tab:
-        choices = gui.add_folder("Episodes to export")
+        holder = gui.add_folder("Episodes to export", order=0.0)  # the checklist is rebuilt inside it
         refresh = gui.add_button("Refresh episodes")
         fmt = gui.add_dropdown("Format", FORMATS, initial_value="lerobot")
         export = gui.add_button("Export")
@@ -39,12 +48,25 @@ def build_datasets_tab(ctx: ClientContext, tab) -> None:
         download = gui.add_button("Download export", disabled=True)
 
     def refresh_choices() -> None:
-        for check in state["checks"].values():
-            check.remove()
-        state["checks"] = {}
-        with choices:
-            for e in api.episodes():
-                state["checks"][e.episode_id] = gui.add_checkbox(f"{e.episode_id}: {e.name} ({e.kind})", True)
+        episodes = api.episodes()
+        listed = tuple((e.episode_id, check_label(e)) for e in episodes)
+        if listed == state["listed"]:
+            return
+        ticked = {eid: check.value for eid, check in state["checks"].items()}
+        # A new inner folder each time: checkboxes added to an open folder appear
+        # only after it is closed and opened again (Viser 1.1).
+        if state["folder"] is not None:
+            state["folder"].remove()
+        with holder:
+            state["folder"] = folder = gui.add_folder(f"{len(episodes)} episode(s)")
+        checks = {}
+        with folder:
+            for e in episodes:
+                checks[e.episode_id] = gui.add_checkbox(check_label(e), ticked.get(e.episode_id, not e.flags),
+                                                         hint="; ".join(e.flags) or None)
+            if not episodes:
+                gui.add_markdown("_nothing recorded yet_")
+        state["checks"], state["listed"] = checks, listed
 
     def run_export() -> None:
         ids = [eid for eid, check in state["checks"].items() if check.value]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import threading
 import time
+from typing import Callable
 
 import numpy as np
 import viser.uplot
@@ -12,6 +13,7 @@ import viser.uplot
 from appliance.api import EpisodeInfo
 from appliance.errors import UserError
 from ui.client_context import ClientContext
+from ui.format import table_html
 from ui.live import LiveView
 from ui.model_scene import ModelScene
 from ui.preview import motion_preview
@@ -57,17 +59,39 @@ def episode_curves(arrays) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     return t - t[0], np.linalg.norm(w[:, :3], axis=1), speed
 
 
-def episodes_markdown(episodes: list[EpisodeInfo]) -> str:
+def episodes_html(episodes: list[EpisodeInfo]) -> str:
     if not episodes:
-        return "_no demonstrations yet_"
-    rows = "\n".join(
-        f"| {e.episode_id} | {e.name} | {e.task} | {e.board} | {e.duration_s:.1f} s | {e.peak_force_n:.1f} N |" for e in episodes
-    )
-    return f"| id | name | task | board | duration | peak force |\n|---|---|---|---|---|---|\n{rows}"
+        return "<i>no demonstrations yet</i>"
+    rows = [(e.episode_id, e.name, e.board, e.duration_s, e.peak_force_n,
+             "FLAGGED: " + "; ".join(e.flags) if e.flags else "-") for e in episodes]
+    return table_html(("id", "name", "board", "duration (s)", "peak force (N)", "flag"), rows)
 
 
 def episode_label(e: EpisodeInfo) -> str:
-    return f"{e.episode_id}: {e.name}"
+    return f"{e.episode_id}: {e.name}" + (" (flagged)" if e.flags else "")
+
+
+CUSTOM_BOARD = "custom…"
+
+
+class BoardChoice:
+    """A board preset dropdown with a custom option (a free name, shown only when chosen)."""
+
+    def __init__(self, gui, presets, label: str = "Board"):
+        options = [p.name for p in presets] + [CUSTOM_BOARD]
+        hint = "; ".join(f"{p.name}: {p.description}" for p in presets)
+        self.dropdown = gui.add_dropdown(label, options, initial_value=options[0], hint=hint)
+        self.custom = gui.add_text("Custom board", "", visible=False, hint="the board's name as it is labelled")
+        self.dropdown.on_update(lambda _e: setattr(self.custom, "visible", self.dropdown.value == CUSTOM_BOARD))
+
+    @property
+    def value(self) -> str:
+        if self.dropdown.value == CUSTOM_BOARD:
+            name = self.custom.value.strip()
+            if not name:
+                raise UserError("type the custom board's name, or choose a preset")
+            return name
+        return self.dropdown.value
 
 
 class HandDrag:
@@ -126,18 +150,19 @@ def build_demos_tab(ctx: ClientContext, tab, view: LiveView) -> None:
         with gui.add_folder("Record"):
             name = gui.add_text("Name", "demo")
             task = gui.add_text("Task", "planing")
-            board = gui.add_text("Board", "A")
-            start = ctx.needs_control(gui.add_button("Start recording"))
+            board = BoardChoice(gui, api.board_presets())
+            start = ctx.needs_control(gui.add_button("Start recording", hint="record what the arm does; switch to Teach first"))
             stop = ctx.needs_control(gui.add_button("Stop recording"))
-            scripted = ctx.needs_control(gui.add_button("Run scripted demonstrator"))
+            scripted = ctx.needs_control(gui.add_button("Run scripted demonstrator"), motion=True)
             use_hand = ctx.needs_control(gui.add_checkbox("Teach with the hand (emulator)", False))
             recording = gui.add_markdown("")
             progress = gui.add_progress_bar(0.0, visible=False)
         with gui.add_folder("Episodes"):
-            table = gui.add_markdown(episodes_markdown([]))
+            table = gui.add_html(episodes_html([]))
             refresh = gui.add_button("Refresh list")
             chosen = gui.add_dropdown("Episode", ["(none)"])
-            replay = gui.add_button("Replay in 3D")
+            replay = gui.add_button("Replay in 3D", hint="show the recorded joint angles in the 3D view")
+            stop_replay = gui.add_button("Stop replay", visible=False)
             delete = ctx.needs_control(gui.add_button("Delete episode", color="orange"))
             plot = gui.add_uplot(
                 (np.zeros(2),) * 3,
@@ -154,13 +179,15 @@ def build_demos_tab(ctx: ClientContext, tab, view: LiveView) -> None:
         episodes = api.episodes("demonstration")
         by_label.clear()
         by_label.update({episode_label(e): e for e in episodes})
-        table.content = episodes_markdown(episodes)
+        content = episodes_html(episodes)
+        if table.content != content:
+            table.content = content
         options = list(by_label) or ["(none)"]
         current = chosen.value
-        chosen.options = options
-        chosen.value = current if current in options else options[-1]
-        for listener in ctx.episode_listeners:
-            listener()
+        if tuple(chosen.options) != tuple(options):
+            chosen.options = options
+        if chosen.value != (current if current in options else options[-1]):
+            chosen.value = current if current in options else options[-1]
 
     def selected() -> EpisodeInfo:
         episode = by_label.get(chosen.value)
@@ -173,33 +200,58 @@ def build_demos_tab(ctx: ClientContext, tab, view: LiveView) -> None:
         if curves is not None:
             plot.data = curves
 
+    def saved_text(info: EpisodeInfo) -> str:
+        text = f"saved episode {info.episode_id} ({info.duration_s:.1f} s, peak {info.peak_force_n:.1f} N)"
+        if info.flags:
+            text += f" — **FLAGGED: {'; '.join(info.flags)}** (kept; left out of imitation and exports unless chosen)"
+        return text
+
     def start_recording() -> None:
-        eid = api.start_recording(name.value.strip(), task.value.strip(), board.value.strip())
+        eid = api.start_recording(name.value.strip(), task.value.strip(), board.value)
         recording.content = f"● recording episode {eid}"
 
     def stop_recording() -> None:
         info = api.stop_recording()
-        recording.content = f"saved episode {info.episode_id} ({info.duration_s:.1f} s, peak {info.peak_force_n:.1f} N)"
+        recording.content = saved_text(info)
         refresh_list()
 
     def run_scripted() -> None:
-        progress.visible = True
+        progress.visible, progress.value = True, 0.0
         recording.content = "scripted demonstrator running"
+
+        def report(fraction: float, phase: str) -> None:
+            progress.value = 100.0 * fraction
+            recording.content = f"scripted demonstrator: {phase} ({100.0 * fraction:.0f} %)"
+
         try:
-            info = api.run_scripted_demonstrator(board.value.strip(), lambda f, _m: setattr(progress, "value", 100.0 * f))
+            info = api.run_scripted_demonstrator(board.value, report, name=name.value.strip())
+        except Exception as exc:
+            recording.content = f"**the scripted demonstration failed:** {exc}"
+            refresh_list()
+            raise
         finally:
             progress.visible = False
-        recording.content = f"saved episode {info.episode_id} ({info.duration_s:.1f} s, peak {info.peak_force_n:.1f} N)"
+        recording.content = saved_text(info)
         refresh_list()
         chosen.value = episode_label(info)
 
     def run_replay() -> None:
-        arrays = api.episode_arrays(selected().episode_id)
+        episode = selected()
+        arrays = api.episode_arrays(episode.episode_id)
         t, q = pick(arrays, "t_s"), pick(arrays, "joint_position_rad")
         if t is None or q is None or len(t) == 0:
             raise UserError("this episode has no joint angles to replay")
-        threading.Thread(target=_replay, args=(view, t - t[0], q), daemon=True, name="panel-replay").start()
+        replays["stop"].set()
+        replays["stop"] = threading.Event()
+        what = f"episode {episode.episode_id} ({episode.name})"
+        threading.Thread(target=_replay, args=(view, t - t[0], q, what, replays["stop"], replay_shown),
+                         daemon=True, name="panel-replay").start()
 
+    def replay_shown(active: bool) -> None:
+        replay.visible, stop_replay.visible = not active, active
+        view.show_banner(ctx.api.estop_info())
+
+    replays = {"stop": threading.Event()}
     def toggle_hand() -> None:
         hand.gizmo.visible = bool(use_hand.value)
 
@@ -213,7 +265,7 @@ def build_demos_tab(ctx: ClientContext, tab, view: LiveView) -> None:
 
         def do_delete() -> None:
             modal.close()
-            api.delete_episode(episode.episode_id)
+            api.delete_episode(episode.episode_id, who=ctx.who)
             refresh_list()
 
         yes.on_click(ctx.controlled(do_delete))
@@ -222,22 +274,27 @@ def build_demos_tab(ctx: ClientContext, tab, view: LiveView) -> None:
     start.on_click(ctx.controlled(start_recording))
     stop.on_click(ctx.controlled(stop_recording))
     scripted.on_click(
-        ctx.confirm_motion("scripted demonstrator", lambda: motion_preview(api, "scripted_demonstrator", board=board.value), run_scripted)
+        ctx.confirm_motion("scripted demonstrator",
+                           lambda: motion_preview(api, "scripted_demonstrator", board=board.value), run_scripted)
     )
     use_hand.on_update(ctx.controlled(toggle_hand))
     refresh.on_click(ctx.guard(refresh_list))
     chosen.on_update(ctx.guard(show_plot))
     replay.on_click(ctx.guard(run_replay))
+    stop_replay.on_click(lambda _e: replays["stop"].set())
     delete.on_click(ctx.controlled(confirm_delete))
+    ctx.episode_listeners.append(ctx.guard(refresh_list))
     ctx.guard(refresh_list)()
 
 
-def _replay(view: LiveView, t: np.ndarray, q: np.ndarray) -> None:
-    """Show the recorded joint angles in the 3D view at their own pace, then go back to live."""
-    view.replaying = True
+def _replay(view: LiveView, t: np.ndarray, q: np.ndarray, what: str, stop: threading.Event,
+            shown: Callable[[bool], None]) -> None:
+    """Show the recorded joint angles in the 3D view at their own pace (labelled as a replay), then go back to live."""
+    view.replaying = what
+    shown(True)
     try:
         start = time.monotonic()
-        while True:
+        while not stop.is_set():
             elapsed = time.monotonic() - start
             i = int(np.searchsorted(t, elapsed))
             if i >= len(t):
@@ -245,4 +302,5 @@ def _replay(view: LiveView, t: np.ndarray, q: np.ndarray) -> None:
             view.arm.update(q[i])
             time.sleep(1.0 / REPLAY_HZ)
     finally:
-        view.replaying = False
+        view.replaying = ""
+        shown(False)

@@ -3,8 +3,9 @@
     appliance export --format lerobot|hdf5|csv --out DIR [--episodes ID|PATH ...] [--data-dir DIR] [--fps N]
 
 Without ``--episodes`` every episode of the data directory is exported (the
-store's non-deleted, finished episodes; without a store, every finished
-``recordings/*.mcap``). Progress goes to stderr, the output path to stdout.
+store's non-deleted, finished, unflagged episodes: a flagged one, e.g. a
+demonstration whose arm left teach mode, only when named; without a store,
+every finished ``recordings/*.mcap``). Progress goes to stderr, the output path to stdout.
 """
 from __future__ import annotations
 
@@ -46,7 +47,8 @@ def select_episodes(data_dir: Path, selection: list[str] | None) -> list[Path]:
     try:
         if selection is None:
             if store is not None:
-                paths = [Path(e.path) for e in store.list_episodes() if e.status in ("complete", "recovered")]
+                paths = [Path(e.path) for e in store.list_episodes()
+                         if e.status in ("complete", "recovered") and not e.flags]  # flagged ones only when named
             else:
                 paths = sorted((data_dir / RECORDINGS_DIR).glob("*.mcap"))
                 paths = [p for p in paths if not is_unfinished(p)]

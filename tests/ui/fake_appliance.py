@@ -18,8 +18,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from appliance.api import EpisodeInfo, LinkStatus, LiveState, MotionPreview, SessionReport, StrokeRequest
+from appliance.api import (BoardPreset, EpisodeInfo, EstopInfo, Event, LinkStatus, LiveState, MotionPreview,
+                           SessionReport, StrokeRequest)
 from appliance.errors import UserError
+from appliance.events import EventLog, utc_now
 from ui.improve_protocol import ChipEntry, SessionProgress, SessionSummary
 
 MODEL_PATH = Path(__file__).resolve().parents[2] / "sim" / "models" / "scene_planing.xml"
@@ -51,6 +53,8 @@ class FakeAppliance:
         self._episodes: dict[int, tuple[EpisodeInfo, dict]] = {}
         self._next_episode = 1
         self._sessions: dict[int, FakeImprovementSession] = {}
+        self.event_log = EventLog()
+        self._estop: EstopInfo | None = None
         self._step_dt = 1.0 / step_hz
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="fake-appliance", daemon=True)
@@ -130,7 +134,7 @@ class FakeAppliance:
         return np.zeros(0, dtype=CYCLE_SAMPLE_DTYPE)
 
     # --- robot
-    def set_mode(self, mode: str) -> None:
+    def set_mode(self, mode: str, who: str = "") -> None:
         self.calls.append(("set_mode", mode))
         if mode not in ("monitor", "hold", "teach"):
             raise UserError(f"unknown mode {mode!r}")
@@ -140,19 +144,34 @@ class FakeAppliance:
             self._mode = mode
             self._interrupt()
 
-    def estop(self) -> None:
+    def estop(self, who: str = "", why: str = "") -> None:
         self.calls.append(("estop",))
         with self._lock:
             self._mode = "stopped"
             self._interrupt()
             self._message = "e-stop latched"
+            self._estop = EstopInfo(who or "unknown", why or "the STOP button", utc_now())
+        self.event_log.add("estop", f"E-STOP: {self._estop.why}", "error", who=who)
 
-    def reset(self) -> None:
+    def reset(self, who: str = "") -> None:
         self.calls.append(("reset",))
         with self._lock:
             if self._mode == "stopped":
                 self._mode = "monitor"
             self._message = ""
+            self._estop = None
+
+    def estop_info(self) -> EstopInfo | None:
+        return self._estop if self._mode == "stopped" else None
+
+    def events(self, since: int = 0) -> list[Event]:
+        return self.event_log.since(since)
+
+    def log_event(self, kind: str, message: str, level: str = "info", who: str = "") -> Event:
+        return self.event_log.add(kind, message, level, who)
+
+    def board_presets(self) -> list[BoardPreset]:
+        return [BoardPreset(name, f"fake board {name}") for name in "ABCD"]
 
     def tare(self) -> None:
         self.calls.append(("tare",))
@@ -210,18 +229,18 @@ class FakeAppliance:
             raise UserError(f"no episode {episode_id}")
         return self._episodes[episode_id][1]
 
-    def delete_episode(self, episode_id: int) -> None:
+    def delete_episode(self, episode_id: int, who: str = "") -> None:
         self.calls.append(("delete_episode", episode_id))
         if self._episodes.pop(episode_id, None) is None:
             raise UserError(f"no episode {episode_id}")
 
-    def run_scripted_demonstrator(self, board: str, progress=None) -> EpisodeInfo:
+    def run_scripted_demonstrator(self, board: str, progress=None, *, seed: int = 0, name: str = "") -> EpisodeInfo:
         self.calls.append(("run_scripted_demonstrator", board))
         with self._lock:
             if self._mode == "stopped":
                 raise UserError("e-stop is latched: reset first")
             self._mode = "teach"
-        eid = self.start_recording(f"scripted {board}", "planing", board)
+        eid = self.start_recording(name or f"scripted {board}", "planing", board)
         try:
             self._move_for(self.demo_s, progress)
         finally:
@@ -310,6 +329,13 @@ class FakeImprovementSession:
         s = self._plan[len(self._entries)]
         return MotionPreview(f"stroke {len(self._entries) + 1}: {s.phase} {s.phase_index + 1}/{s.phase_total}",
                              self.app.stroke_s, 0.5, 30.0)
+
+    def stroke_profile(self, stroke_index: int):
+        t = np.linspace(0.0, self.app.stroke_s, 50)
+        return t, 30.0 * np.sin(np.pi * t / self.app.stroke_s) ** 2
+
+    def stroke_problem(self, stroke_index: int) -> str:
+        return ""
 
     def run_next_stroke(self, progress=None) -> StrokeRequest:
         self.preview_next()

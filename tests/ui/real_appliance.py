@@ -2,19 +2,31 @@
 from __future__ import annotations
 
 
-def start_appliance(data_dir):
-    """A started Appliance on the emulator, every port chosen free on loopback, robot holding."""
+def appliance_config():
+    """The default configuration with every port free on loopback."""
     from appliance.config import Config
-    from appliance.service import Appliance, free_udp_port
+    from appliance.service import free_udp_port
 
     config = Config()
     config.robot.listen_port = free_udp_port(config.robot.listen_host)
     config.panel.port = 0
-    app = Appliance(config.validate(), data_dir).start()
+    return config.validate()
+
+
+def bring_up(app):
+    """Start ``app`` (not started yet) as `appliance serve` does: robot holding, KRC in CMD."""
+    app.start()
     try:
-        app.set_mode("hold")  # as `appliance serve` does: the KRC enters CMD once the link commands
+        app.set_mode("hold")  # the KRC enters CMD once the link commands
         app.wait_connected(15.0)
     except Exception:
         app.stop()
         raise
     return app
+
+
+def start_appliance(data_dir, lockstep: bool = False):
+    """A started Appliance on the emulator (real time unless ``lockstep``), robot holding."""
+    from appliance.service import Appliance
+
+    return bring_up(Appliance(appliance_config(), data_dir, lockstep=lockstep))

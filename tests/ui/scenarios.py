@@ -1,5 +1,6 @@
-"""The must-show browser scenarios, written once and run against the fake
-appliance (test double) and against the real appliance.service.Appliance."""
+"""Browser scenarios against the real appliance on the real-time emulator (make soak:
+tests/ui/test_browser_appliance.py); the default suite's browser tests of every user job run on the
+lockstep emulator (tests/ui/test_browser_jobs.py)."""
 from __future__ import annotations
 
 import time
@@ -12,34 +13,18 @@ from browser import (
     fill_number,
     open_panel,
     open_tab,
-    sign_in,
     take_control,
     wait_for_button,
     wait_until,
 )
+from panel_pages import choose
 
 MOVING = ("teach", "execute")
 
 
-def login_gate(context, url: str, token: str) -> None:
-    page = open_panel(context, url)
-    try:
-        wait_for_button(page, "Sign in")
-        assert button(page, "STOP").count() == 0
-        sign_in(page, "not-the-token")
-        page.get_by_text("Wrong token.").wait_for(timeout=10_000)
-        assert button(page, "STOP").count() == 0 and button(page, "Take control").count() == 0
-        sign_in(page, token)
-        wait_for_button(page, "STOP")
-        assert button(page, "Sign in").count() == 0
-    finally:
-        page.close()
-
-
 def record_scripted_demo(page, board: str = "A", timeout_ms: int = 60_000) -> None:
     open_tab(page, "Demonstrations")
-    field_board = page.locator("div.mantine-Flex-root").filter(has=page.locator("label").get_by_text("Board", exact=True))
-    field_board.locator("input").last.fill(board)
+    choose(page, "Board", board)
     button(page, "Run scripted demonstrator").click()
     confirm_motion(page)
     page.get_by_text("saved episode").first.wait_for(timeout=timeout_ms)
@@ -98,8 +83,8 @@ def second_client_cannot_start_motion(context, url: str, api, motion_calls) -> N
         watcher.bring_to_front()
         mode_before = api.link_status().mode
         episodes_before = len(api.episodes())
-        wait_for_button(watcher, "Take control").click()
-        watcher.get_by_text("another browser").wait_for(timeout=10_000)
+        wait_for_button(watcher, "Request control")
+        assert button(watcher, "Take control").is_hidden()
         open_tab(watcher, "Demonstrations")
         assert button(watcher, "Run scripted demonstrator").is_disabled()
         open_tab(watcher, "Robot")

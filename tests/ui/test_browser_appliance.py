@@ -11,11 +11,10 @@ import scenarios  # noqa: E402
 from conftest import ARTIFACTS  # noqa: E402
 from real_appliance import start_appliance  # noqa: E402
 
-from ui.access import TOKEN_FILE  # noqa: E402
 from ui.improve_protocol import supports_improvement  # noqa: E402
 
 # The longer scenarios (minutes of browser + emulator time) are `slow`: `make soak`.
-# Their fake-appliance twins in test_browser_fake.py run by default.
+# The default suite runs every user job on the lockstep emulator: test_browser_jobs.py.
 
 
 @pytest.fixture(scope="module")
@@ -31,11 +30,6 @@ def appliance(robot):
     if robot.link_status().mode == "stopped":
         robot.reset()
     return robot
-
-
-def test_login_with_token_and_refusal_without(appliance, panel_factory, browser_context_factory, tmp_path):
-    panel = panel_factory(appliance, require_token=True, data_dir=tmp_path)
-    scenarios.login_gate(browser_context_factory, panel.url, (tmp_path / TOKEN_FILE).read_text().strip())
 
 
 @pytest.mark.slow  # a real-time demonstration: minutes on a loaded 2-core machine

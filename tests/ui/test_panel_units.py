@@ -19,11 +19,13 @@ from appliance.errors import UserError  # noqa: E402
 from ui.access import AccessError, TokenGate, is_loopback, load_or_create_token, token_required  # noqa: E402
 from ui.control import ControlArbiter  # noqa: E402
 from ui.improve_protocol import supports_improvement  # noqa: E402
-from ui.live import SlidingWindow, status_markdown  # noqa: E402
-from ui.preview import motion_preview, preview_markdown  # noqa: E402
+from ui.format import cell, explain, sig, table_html  # noqa: E402
+from ui.live import RollingWindow, events_html, status_html  # noqa: E402
+from ui.preview import preview_html  # noqa: E402
 from ui.tab_datasets import archive_bytes  # noqa: E402
 from ui.tab_demos import HAND_MAX_N, HAND_N_PER_M, episode_curves, hand_force  # noqa: E402
-from ui.tab_improve import parse_grams, report_markdown  # noqa: E402
+from ui.tab_improve import far_from_median, parse_grams, report_html  # noqa: E402
+from ui.tab_robot import calibration_html  # noqa: E402
 
 
 def test_token_is_created_once_with_owner_only_permissions(tmp_path):
@@ -63,7 +65,7 @@ class _ModeApi:
     def link_status(self):
         return LinkStatus("CMD", "PERFECT", self.mode, True, 0, 0, 0.0, "ok", 0)
 
-    def set_mode(self, mode):
+    def set_mode(self, mode, who=""):
         self.calls.append(mode)
         self.mode = mode
 
@@ -85,6 +87,26 @@ def test_one_controller_at_a_time_and_release():
     assert seen == [1, None, 2]
 
 
+def test_a_watcher_asks_for_control_and_the_controller_grants_or_refuses_it():
+    arbiter = ControlArbiter(_ModeApi("hold"))
+    asked = []
+    arbiter.request_listeners.append(lambda owner, requester: asked.append((owner, requester)))
+    assert arbiter.request(1) is True and arbiter.owner == 1  # nobody had it: taken at once
+    assert arbiter.request(2) is False and asked == [(1, 2)] and arbiter.requests == [2]
+    arbiter.refuse(1, 2)
+    assert arbiter.owner == 1 and arbiter.requests == []
+    with pytest.raises(UserError, match="no longer asks"):
+        arbiter.grant(1, 2)
+    arbiter.request(3)
+    with pytest.raises(UserError, match="does not have control"):
+        arbiter.grant(2, 3)  # only the controlling browser can grant
+    arbiter.grant(1, 3)
+    assert arbiter.owner == 3 and arbiter.requests == []
+    arbiter.request(4)
+    arbiter.client_left(4)  # a requester that leaves is forgotten
+    assert arbiter.requests == []
+
+
 @pytest.mark.parametrize("mode, motion, held", [("teach", False, True), ("execute", False, True),
                                                  ("hold", True, True), ("hold", False, False), ("monitor", False, False)])
 def test_controller_leaving_holds_only_while_the_robot_moves(mode, motion, held):
@@ -103,40 +125,102 @@ def test_hand_force_is_proportional_and_capped():
     np.testing.assert_allclose(big / np.linalg.norm(big), [math.sqrt(0.5), math.sqrt(0.5), 0.0])
 
 
-def test_chip_weight_parsing_refuses_bad_values():
-    assert parse_grams("0.83") == 0.83 and parse_grams(0) == 0.0 and parse_grams(500) == 500.0
-    for bad in ("abc", None, -0.01, 500.01, float("nan"), float("inf")):
+def test_chip_weight_parsing_refuses_bad_values_and_an_empty_field():
+    assert parse_grams("0.83") == 0.83 and parse_grams("0,83") == 0.83 and parse_grams(0) == 0.0
+    assert parse_grams(500) == 500.0
+    for bad in ("abc", -0.01, 500.01, float("nan"), float("inf")):
         with pytest.raises(UserError, match="chips weight"):
             parse_grams(bad)
+    for empty in ("", "  ", None):
+        with pytest.raises(UserError, match="field is empty"):
+            parse_grams(empty)
 
 
-def test_preview_falls_back_to_a_description_without_invented_numbers():
-    class NoPreview:
-        pass
-
-    p = motion_preview(NoPreview(), "calibrate")
-    assert "calibration" in p.description and math.isnan(p.duration_s) and math.isnan(p.peak_force_n)
-    text = preview_markdown(p)
-    assert text.count("not known") == 3
-    shown = preview_markdown(MotionPreview("stroke 1", 2.5, 0.4321, 31.25))
-    assert "2.5 s" in shown and "0.432 m" in shown and "31.2 N" in shown
+def test_an_entry_far_from_the_sessions_median_asks_for_a_second_look():
+    earlier = [1.2, 1.3, 1.4]
+    assert far_from_median(14.5, earlier).startswith("14.5 g is 11x the median")
+    assert "quarter" in far_from_median(0.2, earlier)
+    assert far_from_median(1.6, earlier) == "" and far_from_median(5.2, earlier) == ""  # 4x is still plausible
+    assert far_from_median(14.5, []) == "" and far_from_median(3.0, [0.0, 0.0]) == ""
 
 
-def test_status_markdown_names_link_cycles_ft_mode_and_control():
-    text = status_markdown(LinkStatus("CMD", "OK", "teach", True, 1234, 2, 310.4, "ok", 5, "refused: too fast"), "**you**")
-    for part in ("`TEACH`", "CMD · OK · connected", "1234", "misses 2", "p99 310 µs", "missing 5", "refused: too fast", "**you**"):
+def test_preview_shows_numbers_and_says_in_words_what_depends_on_the_operator():
+    shown = preview_html(MotionPreview("stroke 1", 2.5, 0.4321, 31.25))
+    assert "2.50 s" in shown and "0.432 m" in shown and "31.2 N" in shown and "not known" not in shown
+    teach = preview_html(MotionPreview("Teach", math.nan, math.nan, 0.0,
+                                       details=(("duration", "as long as you guide it"), ("path", "where the hand takes it"),
+                                                ("e-stop at", "200 N"))))
+    assert "as long as you guide it" in teach and "where the hand takes it" in teach and "200 N" in teach
+    assert "nan" not in teach.lower() and "not known" not in teach
+
+
+def test_numbers_have_three_significant_digits_and_missing_ones_a_dash():
+    assert sig(1.3766666666666667) == "1.38" and sig(0.000123456) == "0.000123" and sig(310.4) == "310"
+    assert sig(None) == "-" and sig(float("nan")) == "-" and sig(12) == "12" and sig(0.0) == "0"
+    assert cell([0.1234, 2.0, None]) == "(0.123, 2.00, -)" and cell("") == "-"
+    html = table_html(("phase", "mean chips (g)"), [("IP", 0.87123), ("UP1", None)])
+    assert "0.871" in html and ">-<" in html and "table-layout:fixed" in html
+    assert '<abbr title="imitated policy' in html and '<abbr title="updated policy after PI2 round 1"' in html
+
+
+def test_acronyms_are_explained_on_hover_and_text_is_escaped():
+    text = explain("IP < UP1 via FRI <b>")
+    assert text.count("<abbr") == 3 and "&lt;b&gt;" in text and "&lt; " in text
+    assert explain("SHIP") == "SHIP"  # only whole words
+
+
+def test_status_names_link_cycles_ft_share_mode_and_control():
+    status = LinkStatus("CMD", "OK", "teach", True, 1234, 2, 310.4, "ok", 5, ft_valid_pct=61.4)
+    text = status_html(status, "<b>you</b>")
+    for part in ("TEACH", "</abbr> · OK · connected", '<abbr title="FRI command mode', "1234", "deadline misses 2", "310 µs", "61 %",
+                 "since start 5", "<b>you</b>", '<abbr title="99th percentile'):
         assert part in text, part
-    assert "NO DATA" in status_markdown(LinkStatus("OFF", "BAD", "monitor", False, 0, 0, 0, "no sensor", 0), "nobody")
+    assert "NO DATA" in status_html(LinkStatus("OFF", "BAD", "monitor", False, 0, 0, 0, "no sensor", 0), "nobody")
 
 
-def test_sliding_window_keeps_the_last_seconds_relative_to_now():
-    w = SlidingWindow(seconds=1.0, rate_hz=10.0)
-    for i in range(30):
-        w.add(LiveState(i * 0.1, np.zeros(7), np.eye(4), np.array([0, 0, float(i), 0, 0, 0]), 0.01 * i))
+def test_rolling_window_spans_its_seconds_from_the_start_with_gaps_where_no_fresh_sample_came():
+    now = [100.0]
+    w = RollingWindow(seconds=1.0, rate_hz=10.0, clock=lambda: now[0])
+    t, wrench, v = w.arrays()
+    assert len(t) == 10 and t[0] == pytest.approx(-1.0) and t[-1] == pytest.approx(-0.1)
+    assert np.isnan(wrench).all() and np.isnan(v).all()  # a full window of gaps before the first sample
+    for i in range(20):
+        now[0] += 0.1
+        sample = LiveState(i * 0.1, np.zeros(7), np.eye(4), np.array([0, 0, float(i), 0, 0, 0]), 0.01 * i,
+                           wrench_valid=(i != 15))  # no F/T reading in poll 15
+        w.add(None if i == 17 else sample)  # no sample at all in poll 17
+        if i == 18:
+            now[0] += 0.1
+            w.add(sample)  # the same sample again: nothing fresh, a gap
     t, wrench, v = w.arrays()
     assert len(t) == 11 and t[-1] == 0.0 and t[0] == pytest.approx(-1.0)
-    np.testing.assert_allclose(wrench[:, 2], np.arange(19, 30))
-    np.testing.assert_allclose(v, 0.01 * np.arange(19, 30))
+    fz = wrench[:, 2]
+    expected = [10, 11, 12, 13, 14, None, 16, None, 18, None, 19]
+    assert [None if np.isnan(x) else int(x) for x in fz] == expected
+    assert np.isnan(v).sum() == 2  # no sample, and the stale repeat; an F/T dropout keeps the speed
+
+
+def test_event_log_is_newest_first_coloured_by_level_and_names_who():
+    from appliance.events import EventLog
+
+    log = EventLog(size=3)
+    for i in range(5):
+        log.add("mode", f"event {i}", "warning" if i == 3 else "info", who="browser 2" if i == 4 else "")
+    kept = log.since(0)
+    assert [e.seq for e in kept] == [3, 4, 5] and log.since(4)[0].message == "event 4"
+    html = events_html(kept)
+    assert html.index("event 4") < html.index("event 3") < html.index("event 2")
+    assert "(browser 2)" in html and "#b35c00" in html
+
+
+def test_calibration_result_table_has_units_and_three_digits():
+    html = calibration_html({"mass_kg": 1.4911453261793999, "com_sensor_mm": [-0.000175, 2.16029, 59.5507],
+                             "force_bias_n": [2.43, -1.72, 5.26], "condition_number": 3.98, "pose_count": 7,
+                             "file": "/data/calibration/ft_calibration_x.json", "torque_residual_rms_nm": None})
+    for part in ("tool mass (kg)", "1.49", "(-0.000175, 2.16, 59.6)", "condition number", ">7<",
+                 "ft_calibration_x.json", "torque residual, rms (N m)"):
+        assert part in html, part
+    assert "1.4911" not in html and "None" not in html
 
 
 def test_episode_curves_from_recorder_names_speed_by_differentiation():
@@ -167,9 +251,11 @@ def test_archive_of_an_export_directory_is_a_zip_with_its_files(tmp_path):
         archive_bytes(tmp_path / "missing")
 
 
-def test_results_table_has_the_report_columns():
-    text = report_markdown([{"board": "A", "IP": 0.87, "UP1": 0.91}])
-    assert text.splitlines()[0] == "| board | IP | UP1 |" and "| A | 0.87 | 0.91 |" in text
+def test_results_are_two_narrow_tables_with_units_and_dashes_for_what_is_not_known_yet():
+    html = report_html([{"board": "A", "IP": 1.3766666666666667, "n_IP": 3, "EXP1": None, "n_EXP1": 0,
+                         "UP1": None, "n_UP1": 0, "p(IP<UP1)": None, "p(IP<UP2)": 0.0021, "UP2>IP at 1%": False}])
+    assert "Board A" in html and "mean chips (g)" in html and "1.38" in html and "1.3766" not in html
+    assert "p (Mann-Whitney U)" in html and "0.00210" in html and ">-<" in html and "None" not in html
 
 
 def test_panel_binds_loopback_on_a_free_port_prints_its_url_and_serves_the_client(panel_factory, tmp_path):

@@ -1,0 +1,477 @@
+"""Every user job from the panel, in real headless Chromium, against the REAL appliance
+(appliance.service.Appliance on the lockstep emulator: real FRI datagrams, real CAN frames over
+socketcand, the real store and recorder). One appliance and one panel for the module; the tests
+run in file order and build on each other (a demonstration, then a session on it, ...).
+Screenshots go to test-artifacts/ui/jobs_*.png.
+"""
+import csv
+import io
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from browser import (  # noqa: E402
+    button,
+    confirm_motion,
+    open_panel,
+    open_tab,
+    sign_in,
+    take_control,
+    wait_for_button,
+    wait_until,
+)
+from browser_extra import (  # noqa: E402
+    aim_camera,
+    checkbox,
+    download_via,
+    press_drag,
+    scene_pixels,
+    screenshot_on_failure,
+)
+from conftest import ARTIFACTS  # noqa: E402
+from panel_pages import (  # noqa: E402
+    choose,
+    disabled,
+    event_log_text,
+    field,
+    fill_text,
+    longest_gap,
+    red_columns,
+    red_extent,
+    wait_enabled,
+    wait_text,
+)
+from real_appliance import appliance_config, bring_up  # noqa: E402
+
+from appliance.service import Appliance  # noqa: E402
+from recorder.export.common import load_for_export  # noqa: E402
+from ui.access import TOKEN_FILE  # noqa: E402
+from ui.panel import Panel  # noqa: E402
+
+MOTION_BUTTONS = ("Hold", "Teach", "Monitor", "Guided calibration")
+WINDOW_S = 10.0
+
+
+def shot(page, name: str) -> None:
+    page.screenshot(path=str(ARTIFACTS / f"jobs_{name}.png"))
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory, browser_context_factory):
+    """The module's appliance and panel. The panel is up, and a browser connected to it, BEFORE the
+    appliance starts: the first test checks that client's live plots once samples come."""
+    data_dir = tmp_path_factory.mktemp("appliance")
+    app = Appliance(appliance_config(), data_dir, lockstep=True)
+    panel = Panel(app, port=0, data_dir=data_dir, print_fn=lambda *_a: None).start()
+    early = open_panel(browser_context_factory, panel.url)
+    wait_text(early, "NO DATA", 90_000)
+    rig = {"app": app, "panel": panel, "early": early, "context": browser_context_factory, "data_dir": data_dir}
+    try:
+        yield rig
+    finally:
+        for page in browser_context_factory.pages:
+            page.close()
+        panel.stop()
+        app.stop()
+
+
+@pytest.fixture
+def app(rig):
+    a = rig["app"]
+    if a.client is not None and a.link_status().mode == "stopped":
+        a.reset()
+    return a
+
+
+def open_owner(rig):
+    """A new browser that takes control (the panel keeps one controller at a time)."""
+    page = open_panel(rig["context"], rig["panel"].url)
+    take_control(page)
+    return page
+
+
+# --- live views -----------------------------------------------------------------------------
+
+
+def test_live_plots_of_a_client_connected_before_the_first_sample_roll_and_show_gaps(rig):
+    page, app = rig["early"], rig["app"]
+    assert red_extent(red_columns(page, "Normal force (N)")) is None  # no sample yet: nothing drawn
+    bring_up(app)
+    assert wait_until(lambda: red_extent(red_columns(page, "Normal force (N)")) is not None, 60.0), "nothing drawn"
+    # Cut the link (every FRI datagram dropped): in the plot of the browser that was there before
+    # the first sample, the samples so far are a block that rolls to the left, with a gap (no
+    # points, not zeros) growing on its right while no measurement comes.
+    control = app.emulator_control()
+    control.set_fault("both", loss_pct=100.0)
+    seen = []  # (s since the cut, first and last red column as fractions of the width)
+    try:
+        cut = time.monotonic()
+        while time.monotonic() - cut < 8.0:
+            extent = red_extent(red_columns(page, "Normal force (N)"))
+            if extent is not None:
+                seen.append((time.monotonic() - cut, *extent))
+            time.sleep(0.2)
+        shot(page, "plots_rolling_gap")
+    finally:
+        control.set_fault("both", loss_pct=0.0)
+    seen = np.array(seen)
+    assert len(seen) >= 3, seen
+    # it rolls to the left: 3 s later its right edge is about 0.3 of the width further left
+    moved = [b[2] - a[2] for a in seen for b in seen if b[0] - a[0] > 3.0]
+    assert moved and min(moved) < -0.15, seen
+    assert seen[:, 2].min() < 0.8, seen  # no points at the right end for the seconds without measurements
+    assert "the link to the robot is lost" in event_log_text(page)
+    wait_text(page, "the link to the robot was lost for", 60_000)
+
+    def drawn_again() -> bool:  # samples again at the right end
+        extent = red_extent(red_columns(page, "Normal force (N)"))
+        return extent is not None and extent[1] > 0.9
+
+    assert wait_until(drawn_again, 30.0), red_extent(red_columns(page, "Normal force (N)"))
+    shot(page, "plots_after_gap")
+
+
+# --- demonstrations -------------------------------------------------------------------------
+
+
+def test_scripted_demonstration_is_recorded_under_its_name_replayed_as_a_replay(rig, app):
+    page = open_owner(rig)
+    try:
+        open_tab(page, "Demonstrations")
+        fill_text(page, "Name", "first pass")
+        choose(page, "Board", "B")
+        button(page, "Run scripted demonstrator").click()
+        wait_text(page, "trajectory length", 10_000)
+        preview = page.locator(".mantine-Modal-body").first.inner_text()
+        assert "not known" not in preview and "board B" in preview and " s" in preview, preview
+        confirm_motion(page)
+        wait_text(page, "scripted demonstrator:", 20_000)  # its progress, phase by phase
+        wait_text(page, "saved episode", 90_000)
+        new = [e for e in app.episodes("demonstration") if e.name == "first pass"]
+        assert len(new) == 1 and new[0].board == "B" and not new[0].flags, new
+        assert new[0].duration_s > 0.5 and new[0].peak_force_n > 1.0
+        page.get_by_role("cell", name="first pass", exact=True).first.wait_for(timeout=10_000)
+        shot(page, "demonstration_saved")
+
+        button(page, "Replay in 3D").click()
+        wait_text(page, f"REPLAY of episode {new[0].episode_id}", 30_000)  # labelled as a replay while it runs
+        button(page, "Stop replay").click(timeout=10_000)
+        assert wait_until(lambda: page.get_by_text("REPLAY of episode").count() == 0, 30.0)  # live again
+        button(page, "Replay in 3D").click()
+        wait_text(page, f"REPLAY of episode {new[0].episode_id}", 30_000)
+        shot(page, "replay")
+        assert "saved episode" in event_log_text(page)
+    finally:
+        page.close()
+
+
+HAND_OFFSET_M = (0.0, -0.6, 0.2)
+
+
+def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_deleted(rig, app):
+    page = open_owner(rig)
+    panel = rig["panel"]
+    try:
+        open_tab(page, "Robot")
+        button(page, "Teach").click()
+        wait_text(page, "as long as you guide it", 10_000)  # the preview says what depends on the operator
+        confirm_motion(page)
+        assert wait_until(lambda: app.link_status().mode == "teach", 10.0)
+        open_tab(page, "Demonstrations")
+        fill_text(page, "Name", "by hand")
+        page.get_by_text("Teach with the hand (emulator)", exact=True).click()
+        client_id = panel.arbiter.owner
+        client = panel.server.get_clients()[client_id]
+        gizmo = client.scene.get_handle_by_name("/hand")
+        assert wait_until(lambda: gizmo.visible, 10.0)
+        button(page, "Start recording").click()
+        wait_text(page, "recording episode", 10_000)
+        start_tcp = app.live_state().tcp_pose[:3, 3].copy()
+        with screenshot_on_failure(page, ARTIFACTS / "jobs_hand_drag_failed.png"):
+            centre = np.asarray(gizmo.position, dtype=float).copy()
+            pose = aim_camera(client, centre, HAND_OFFSET_M)
+            time.sleep(0.6)
+            press_drag(page, scene_pixels(page, pose, centre + 0.08 * np.eye(3)[0]),
+                       scene_pixels(page, pose, centre + 0.12 * np.eye(3)[0]))
+            moved = wait_until(lambda: np.linalg.norm(app.live_state().tcp_pose[:3, 3] - start_tcp) > 0.01, 15.0)
+            page.mouse.up()
+            assert moved, "the arm did not follow the dragged hand"
+        time.sleep(0.5)
+        button(page, "Stop recording").click()
+        wait_text(page, "saved episode", 10_000)
+        info = next(e for e in app.episodes("demonstration") if e.name == "by hand")
+        assert not info.flags, info.flags  # the arm stayed in teach mode throughout
+        arrays = app.episode_arrays(info.episode_id)
+        path = np.ptp(arrays.position_m, axis=0)
+        assert np.linalg.norm(path) > 0.01, path
+        shot(page, "hand_recorded")
+
+        choose(page, "Episode", f"{info.episode_id}: by hand")
+        button(page, "Delete episode").click()
+        button(page, "Delete").click()
+        assert wait_until(lambda: all(e.episode_id != info.episode_id for e in app.episodes()), 10.0)
+        assert wait_until(lambda: page.get_by_role("cell", name="by hand", exact=True).count() == 0, 10.0)
+        assert f"deleted episode {info.episode_id}" in event_log_text(page)
+    finally:
+        page.close()
+        app.set_mode("hold")
+
+
+def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_and_left_out_of_defaults(rig, app):
+    page = open_owner(rig)
+    try:
+        open_tab(page, "Demonstrations")
+        fill_text(page, "Name", "still arm")
+        button(page, "Start recording").click()
+        wait_text(page, "recorded while the arm was in hold mode", 10_000)  # told at once, not at the end
+        time.sleep(0.5)
+        button(page, "Stop recording").click()
+        wait_text(page, "FLAGGED", 10_000)
+        info = next(e for e in app.episodes("demonstration") if e.name == "still arm")
+        assert info.flags and "hold mode" in info.flags[0]
+        open_tab(page, "Datasets")
+        label = f"{info.episode_id}: still arm (flagged)"
+        wait_text(page, label, 10_000)
+        assert not checkbox(page, label).is_checked()  # exported only when chosen
+        open_tab(page, "Improve")
+        assert page.get_by_role("option", name=f"{info.episode_id}: still arm (flagged)").count() == 0
+        shot(page, "flagged")
+    finally:
+        page.close()
+
+
+# --- the improvement session ---------------------------------------------------------------
+
+
+def test_three_strokes_with_the_chip_dialog_a_watcher_an_estop_and_a_handover(rig, app):
+    demo = next(e for e in app.episodes("demonstration") if e.name == "first pass")
+    owner = open_owner(rig)
+    watcher = open_panel(rig["context"], rig["panel"].url)
+    try:
+        wait_for_button(watcher, "Request control")
+        open_tab(owner, "Improve")
+        open_tab(watcher, "Improve")
+        choose(owner, "Demonstration", f"{demo.episode_id}: first pass")
+        choose(owner, "Board", "B")
+        button(owner, "Start session").click()
+        wait_text(owner, "0 of 70 strokes weighed", 20_000)
+        wait_text(watcher, "0 of 70 strokes weighed", 20_000)  # the watcher follows the session
+        session_id = app.improvement_sessions()[0].session_id
+        assert disabled(watcher, "Run next stroke") and disabled(watcher, "Teach")
+
+        def run_stroke(number: int) -> None:
+            button(owner, "Run next stroke").click()
+            confirm_motion(owner)
+            wait_text(watcher, f"stroke {number} running", 30_000)  # progress of the running stroke
+            wait_text(owner, f"Chips weight of stroke {number}", 90_000)
+
+        run_stroke(1)
+        wait_text(watcher, "Chips weight of stroke 1", 20_000)
+        assert field(watcher, "Chips (g)").is_disabled()  # read-only for the watcher
+        assert watcher.get_by_role("button", name="Save weight").count() == 0
+        assert field(owner, "Chips (g)").input_value() == ""  # starts empty, not 0
+        owner.get_by_text("measured normal force (N)").first.wait_for(timeout=10_000)  # the stroke's profile
+        shot(owner, "chip_dialog")
+        shot(watcher, "chip_dialog_watcher")
+        button(owner, "Save weight").click()
+        wait_text(owner, "the field is empty", 10_000)
+        fill_text(owner, "Chips (g)", "1.3")
+        button(owner, "Save weight").click()
+        wait_text(owner, "1 of 70 strokes weighed", 20_000)
+        wait_text(watcher, "1 of 70 strokes weighed", 20_000)
+
+        run_stroke(2)
+        fill_text(owner, "Chips (g)", "14.5")
+        button(owner, "Save weight").click()
+        wait_text(owner, "14.5 g is 11x the median", 10_000)  # asks before saving a doubtful value
+        button(owner, "Change the value").click()
+        fill_text(owner, "Chips (g)", "1.2")
+        button(owner, "Save weight").click()
+        wait_text(owner, "2 of 70 strokes weighed", 20_000)
+
+        button(owner, "Undo last entry").click()
+        wait_text(owner, "Enter stroke 2's weight again", 10_000)
+        fill_text(owner, "Chips (g)", "1.25")
+        button(owner, "Save weight").click()
+        wait_text(owner, "stroke 2 corrected: 1.20 g -> 1.25 g", 10_000)  # confirmed with old and new
+
+        run_stroke(3)
+        fill_text(owner, "Chips (g)", "1.4")
+        button(owner, "Save weight").click()
+        wait_text(owner, "3 of 70 strokes weighed", 20_000)
+        owner.get_by_text("Correct an entry").click()
+        fill_text(owner, "Corrected chips (g)", "1.35")
+        fill_text(owner, "Reason", "re-weighed")
+        button(owner, "Save correction").click()
+        wait_text(owner, "stroke 1 corrected: 1.30 g -> 1.35 g (re-weighed)", 10_000)
+        stored = [(w.stroke_index, w.grams) for w in app.resume_improvement(session_id).weights()]
+        assert stored == [(0, 1.35), (1, 1.25), (2, 1.4)], stored
+        wait_text(watcher, "3 of 70 strokes weighed", 20_000)
+        shot(owner, "after_three_strokes")
+
+        # The watcher latches the e-stop: the controlling browser is told who, why and when,
+        # and every motion button is disabled until it resets.
+        button(watcher, "STOP").click()
+        wait_text(owner, "E-STOP latched at", 10_000)
+        banner = owner.get_by_text("E-STOP latched at").first.inner_text()
+        assert "by browser" in banner and "the STOP button" in banner, banner
+        assert wait_until(lambda: disabled(owner, "Run next stroke"), 10.0)
+        open_tab(owner, "Robot")
+        for name in MOTION_BUTTONS:
+            assert disabled(owner, name), name
+        assert not disabled(owner, "Reset e-stop")
+        shot(owner, "estop_banner")
+        assert "E-STOP" in event_log_text(watcher)
+        button(owner, "Reset e-stop").click()
+        assert wait_until(lambda: owner.get_by_text("E-STOP latched at").count() == 0, 10.0)
+        assert wait_enabled(owner, "Teach")
+        assert app.link_status().mode == "hold"
+
+        # The watcher asks for control; the controlling browser grants it.
+        button(watcher, "Request control").click()
+        wait_text(owner, "asks for control", 10_000)
+        button(owner, "Grant control").click()
+        wait_for_button(watcher, "Release control", 10_000)
+        wait_for_button(owner, "Request control", 10_000)
+        open_tab(watcher, "Improve")
+        assert wait_enabled(watcher, "Run next stroke")
+        watcher.get_by_text("Results").click()
+        button(watcher, "Show results").click()
+        wait_text(watcher, "mean chips (g)", 20_000)
+        results = watcher.locator("table").filter(has_text="mean chips (g)").first.inner_text()
+        assert "1.33" in results and "None" not in results, results  # mean of 1.35, 1.25, 1.4 to 3 digits
+        shot(watcher, "results")
+    finally:
+        owner.close()
+        watcher.close()
+
+
+# --- datasets ---------------------------------------------------------------------------------
+
+
+def _unzip(download, into: Path) -> Path:
+    with zipfile.ZipFile(Path(download.path())) as z:
+        z.extractall(into)
+    (root,) = [p for p in into.iterdir() if p.is_dir()]
+    return root
+
+
+def test_export_in_each_format_downloads_a_dataset_that_loads(rig, app, tmp_path):
+    demo = next(e for e in app.episodes("demonstration") if e.name == "first pass")
+    items, fps = load_for_export([Path(demo.path)], None)
+    expected = items[0].episode
+    page = open_owner(rig)
+    try:
+        open_tab(page, "Datasets")
+        mine = f"{demo.episode_id}: first pass"
+        wait_text(page, mine, 10_000)
+        # the session's strokes are listed too (the checklist followed the store): choose the demonstration only
+        rollouts = page.locator("label").filter(has_text=" · rollout").all_inner_texts()
+        assert len(rollouts) == 3, rollouts
+        for label in rollouts:
+            page.get_by_text(label, exact=True).click()
+            assert wait_until(lambda label=label: not checkbox(page, label).is_checked(), 10.0), label
+        assert checkbox(page, mine).is_checked()
+        frames = {}
+        for fmt in ("lerobot", "hdf5", "csv"):
+            choose(page, "Format", fmt)
+            button(page, "Export").click()
+            wait_text(page, f"exported 1 episode(s) to", 30_000)
+            page.get_by_text(f"/exports/{fmt}-").first.wait_for(timeout=30_000)
+            download = download_via(page, "Download export")
+            root = _unzip(download, tmp_path / fmt)
+            if fmt == "csv":
+                (table,) = root.glob("episode-*.csv")
+                rows = list(csv.DictReader(io.StringIO(table.read_text())))
+                np.testing.assert_allclose([float(r["ft_base_fz_n"]) for r in rows], expected.wrench_ft_base[:, 2],
+                                           atol=1e-6)
+                frames[fmt] = len(rows)
+            elif fmt == "hdf5":
+                with h5py.File(root / "data.hdf5") as f:
+                    (demo_group,) = [f["data"][k] for k in f["data"]]
+                    frames[fmt] = len(demo_group["actions"])
+            else:
+                table = pq.read_table(root / "data" / "chunk-000" / "file-000.parquet")
+                frames[fmt] = table.num_rows
+            wait_text(page, f"exported 1 episode(s) as {fmt}", 10_000)  # in the event log
+        shot(page, "export")
+        assert frames == {fmt: len(expected) for fmt in frames}, (frames, len(expected), fps)
+    finally:
+        page.close()
+
+
+# --- calibration ------------------------------------------------------------------------------
+
+
+def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_table(rig, app):
+    page = open_owner(rig)
+    try:
+        open_tab(page, "Robot")
+        button(page, "Guided calibration").click()
+        wait_text(page, "tilt the tool through", 10_000)
+        preview = page.locator(".mantine-Modal-body").first.inner_text()
+        assert "not known" not in preview and "0.300 m" in preview, preview
+        confirm_motion(page)
+        wait_text(page, "calibrating (", 20_000)
+        wait_text(page, "Calibration result", 120_000)
+        table = page.locator("table").filter(has_text="tool mass (kg)").first.inner_text()
+        assert "None" not in table and "condition number" in table
+        mass = table.split("tool mass (kg)")[1].split()[0]
+        assert len(mass.replace(".", "").lstrip("0")) <= 3, mass  # 3 significant digits
+        files = list((rig["data_dir"] / "calibration").glob("*.json"))
+        assert len(files) == 1 and files[0].name in table
+        shot(page, "calibration")
+    finally:
+        page.close()
+
+
+# --- access and shutdown ----------------------------------------------------------------------
+
+
+def test_login_with_token_and_refusal_without(rig, app, tmp_path):
+    panel = Panel(app, port=0, data_dir=tmp_path, require_token=True, print_fn=lambda *_a: None).start()
+    try:
+        page = open_panel(rig["context"], panel.url)
+        wait_for_button(page, "Sign in")
+        assert button(page, "STOP").count() == 0
+        sign_in(page, "not-the-token")
+        wait_text(page, "Wrong token.", 10_000)
+        assert button(page, "STOP").count() == 0 and button(page, "Take control").count() == 0
+        sign_in(page, (tmp_path / TOKEN_FILE).read_text().strip())
+        wait_for_button(page, "STOP")
+        page.close()
+    finally:
+        panel.stop()
+
+
+def test_closing_the_controlling_browser_in_teach_mode_holds_the_robot(rig, app):
+    panel = rig["panel"]
+    page = open_owner(rig)
+    held = panel.held_on_disconnect
+    open_tab(page, "Robot")
+    button(page, "Teach").click()
+    confirm_motion(page)
+    assert wait_until(lambda: app.link_status().mode == "teach", 10.0)
+    page.close()
+    assert wait_until(lambda: app.link_status().mode == "hold", 10.0)
+    assert panel.held_on_disconnect == held + 1 and panel.arbiter.owner is None
+
+
+def test_stopping_tells_every_browser_and_leaves_no_traceback(rig, caplog):
+    page = open_panel(rig["context"], rig["panel"].url)
+    wait_for_button(page, "Take control")
+    rig["panel"].stop()
+    wait_text(page, "The appliance stopped at", 10_000)
+    shot(page, "stopped")
+    rig["app"].stop()
+    time.sleep(0.5)
+    tracebacks = [r for r in caplog.records if r.exc_info]
+    assert not tracebacks, [r.getMessage() for r in tracebacks]

@@ -1,0 +1,153 @@
+"""Soak (make soak): `appliance serve` on the real-time emulator for SOAK_MINUTES (default 30) with
+two browsers connected, the one in control running planing strokes through the panel and entering
+their chips weights, the other watching. At the end Ctrl-C (SIGINT to the process group): the
+browsers are told the appliance stopped, the log has no traceback, and the appliance process's
+memory stayed flat. Prints SOAK lines with the figures (resident memory per minute, strokes run).
+"""
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from browser import button, confirm_motion, open_panel, open_tab, take_control, wait_for_button, wait_until  # noqa: E402
+from conftest import ARTIFACTS  # noqa: E402
+from panel_pages import choose, fill_text, wait_text  # noqa: E402
+
+SOAK_MINUTES = float(os.environ.get("SOAK_MINUTES", "30"))
+SAMPLE_S = 15.0
+MAX_GROWTH_MB = 30.0  # resident memory of the appliance process, second half of the soak, fitted line
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of process ``pid`` (MiB), 0 when it is gone."""
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return 0.0
+    return int(re.search(r"VmRSS:\s+(\d+) kB", text).group(1)) / 1024.0
+
+
+def children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+class MemoryLog(threading.Thread):
+    def __init__(self, pid: int):
+        super().__init__(daemon=True, name="soak-memory")
+        self.pid = pid
+        self.samples: list[tuple[float, float, float]] = []  # (s since start, main MiB, children MiB)
+        self.stop = threading.Event()
+        self.t0 = time.monotonic()
+
+    def run(self) -> None:
+        while not self.stop.wait(SAMPLE_S):
+            kids = sum(rss_mb(c) for c in children(self.pid))
+            self.samples.append((time.monotonic() - self.t0, rss_mb(self.pid), kids))
+
+
+def run_one_stroke(owner, number: int, grams: float) -> bool:
+    """Run stroke ``number`` from the panel and enter its weight; False when the stroke was refused."""
+    button(owner, "Run next stroke").click()
+    confirm_motion(owner)
+    dialog = owner.get_by_text(f"Chips weight of stroke {number}")
+    refused = owner.get_by_text("Refused")
+    assert wait_until(lambda: dialog.count() > 0 or refused.count() > 0, 180.0), f"stroke {number} never ended"
+    if dialog.count() == 0:
+        for close in owner.locator(".mantine-Notification-closeButton").all():
+            close.click()
+        return False
+    fill_text(owner, "Chips (g)", f"{grams:.2f}")
+    button(owner, "Save weight").click()
+    wait_text(owner, f"{number} of 70 strokes weighed", 60_000)
+    return True
+
+
+@pytest.mark.slow
+def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_factory):
+    config = tmp_path / "appliance.toml"
+    config.write_text("[robot]\nlisten_port = 0\n[emulator]\ncontrol_port = 0\n[panel]\nport = 0\n")
+    log = tmp_path / "serve.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "appliance", "--config", str(config), "--data-dir", str(tmp_path / "data"), "serve"],
+            stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+        )
+    memory = MemoryLog(proc.pid)
+    strokes = refused = sessions = 0
+    try:
+        assert wait_until(lambda: "robot holding" in log.read_text() or proc.poll() is not None, 120.0), log.read_text()
+        url = re.search(r"panel at (http://\S+/)", log.read_text()).group(1)
+        owner = open_panel(browser_context_factory, url)
+        watcher = open_panel(browser_context_factory, url)
+        take_control(owner)
+        wait_for_button(watcher, "Request control")
+        open_tab(owner, "Demonstrations")
+        fill_text(owner, "Name", "soak demonstration")
+        button(owner, "Run scripted demonstrator").click()
+        confirm_motion(owner)
+        wait_text(owner, "saved episode", 180_000)
+        memory.start()
+        deadline = time.monotonic() + 60.0 * SOAK_MINUTES
+        rng = random.Random(0)
+        open_tab(owner, "Improve")
+        open_tab(watcher, "Improve")
+        while time.monotonic() < deadline:
+            choose(owner, "Demonstration", "1: soak demonstration")
+            button(owner, "Start session").click()
+            wait_text(owner, "0 of 70 strokes weighed", 60_000)
+            sessions += 1
+            number = 1
+            while number <= 70 and time.monotonic() < deadline:
+                if run_one_stroke(owner, number, rng.uniform(0.6, 1.2)):
+                    strokes += 1
+                    number += 1
+                    if number % 10 == 0:
+                        wait_text(watcher, f"{number - 1} of 70 strokes weighed", 60_000)  # the watcher follows
+                else:
+                    refused += 1
+        owner.screenshot(path=str(ARTIFACTS / "soak_owner_end.png"))
+        watcher.screenshot(path=str(ARTIFACTS / "soak_watcher_end.png"))
+        memory.stop.set()
+        os.killpg(proc.pid, signal.SIGINT)
+        wait_text(watcher, "The appliance stopped at", 30_000)
+        proc.wait(timeout=60)
+    finally:
+        memory.stop.set()
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    output = log.read_text()
+    samples = np.array(memory.samples)
+    minutes = samples[:, 0] / 60.0
+    main, kids = samples[:, 1], samples[:, 2]
+    half = minutes >= minutes[-1] / 2
+    slope_mb_per_min = float(np.polyfit(minutes[half], main[half], 1)[0]) if half.sum() >= 3 else float("nan")
+    print(f"SOAK minutes {minutes[-1]:.1f} strokes {strokes} refused {refused} sessions {sessions}")
+    print(f"SOAK appliance_rss_mb first {main[0]:.1f} max {main.max():.1f} last {main[-1]:.1f} "
+          f"second_half_slope {slope_mb_per_min:.3f} MB/min")
+    print(f"SOAK children_rss_mb first {kids[0]:.1f} max {kids.max():.1f} last {kids[-1]:.1f}")
+    print("SOAK rss_per_minute_mb " + " ".join(f"{m:.0f}:{r:.0f}" for m, r in zip(minutes[::4], main[::4])))
+    (ARTIFACTS / "soak_memory.csv").write_text(
+        "t_s,appliance_rss_mb,children_rss_mb\n" + "\n".join(f"{t:.0f},{a:.1f},{c:.1f}" for t, a, c in samples))
+    assert proc.returncode == 0, output[-3000:]
+    assert "stopped cleanly" in output
+    assert "Traceback" not in output, output[-5000:]
+    assert strokes >= 10, (strokes, refused)
+    assert slope_mb_per_min * (minutes[-1] / 2) < MAX_GROWTH_MB, (slope_mb_per_min, main.tolist())
