@@ -60,7 +60,9 @@ def status_html(status: LinkStatus, control: str) -> str:
         f"{sig(status.latency_p99_us)} µs",
         f"<b>{explain('F/T')}</b> {html.escape(ft)} · cycles without a reading since start {status.ft_samples_missing}",
     ]
-    return '<div style="font-size:0.85em;line-height:1.5">' + "<br>".join(lines) + "</div>"
+    # A fixed height: the controls below must not move while the numbers change (10 Hz).
+    return ('<div style="font-size:0.85em;line-height:1.5;height:7.5em;overflow:hidden">'
+            + "<br>".join(lines) + "</div>")
 
 
 def estop_banner_html(info: EstopInfo) -> str:
@@ -84,14 +86,15 @@ def replay_banner_html(what: str) -> str:
 def events_html(events: list[Event]) -> str:
     """The event log, newest first, in a scrolling box."""
     if not events:
-        return '<div style="font-size:0.8em;color:#666">nothing yet</div>'
+        return '<div class="event-log" style="font-size:0.8em;color:#666;height:120px">nothing yet</div>'
     rows = []
     for e in reversed(events[-EVENTS_SHOWN:]):
         when = e.at[11:19] if len(e.at) >= 19 else e.at
         who = f" <i>({html.escape(e.who)})</i>" if e.who else ""
         rows.append(f'<div style="color:{LEVEL_COLOURS.get(e.level, "#444")};margin-bottom:2px">'
                     f'<span style="color:#888">{when}</span> {explain(e.message)}{who}</div>')
-    return ('<div class="event-log" style="font-size:0.8em;max-height:220px;overflow-y:auto;'
+    # A fixed height (scrolling): a new event must not move the controls below.
+    return ('<div class="event-log" style="font-size:0.8em;height:120px;overflow-y:auto;'
             'overflow-wrap:anywhere">' + "".join(rows) + "</div>")
 
 

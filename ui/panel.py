@@ -26,6 +26,7 @@ from ui.client_context import ClientContext, MotionTracker
 from ui.control import ControlArbiter
 from ui.live import LiveUpdater, LiveView
 from ui.session_hub import SessionHub
+from ui.viser_threads import protect_client, protect_server
 from ui.tab_datasets import build_datasets_tab
 from ui.tab_demos import build_demos_tab
 from ui.tab_improve import build_improve_tab
@@ -101,6 +102,7 @@ class Panel:
 
     def start(self) -> "Panel":
         self.server = viser.ViserServer(host=self.host, port=self.requested_port, label="Skill appliance", verbose=False)
+        protect_server(self.server)
         self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.server.initial_camera.position = (1.4, -1.2, 1.0)
         self.server.initial_camera.look_at = (0.4, 0.0, 0.3)
@@ -159,6 +161,7 @@ class Panel:
         return self._sessions.get(client_id)
 
     def _connect(self, client: viser.ClientHandle) -> None:
+        protect_client(client)  # before anything is pushed to it from several threads
         session = ClientSession(self, client)
         with self._lock:
             self._sessions[client.client_id] = session
@@ -302,8 +305,10 @@ class ClientSession:
         if self.ctx is None:
             return
         title = "E-STOP" if event.kind == "estop" else ("Error" if event.level == "error" else "Warning")
-        self.client.add_notification(title, event.message, color="red" if event.level == "error" else "orange",
-                                     with_close_button=True)
+        error = event.level == "error"
+        # Errors stay until closed; warnings close after a while (the event log keeps both).
+        self.client.add_notification(title, event.message, color="red" if error else "orange",
+                                     with_close_button=True, auto_close_seconds=None if error else 30.0)
 
     def refresh_lists(self) -> None:
         if self.ctx is None:

@@ -20,7 +20,7 @@ from ui.preview import motion_preview
 
 HAND_N_PER_M = 300.0  # drag offset -> push force: 5 cm pulls with 15 N
 HAND_MAX_N = 40.0
-REPLAY_HZ = 30.0
+REPLAY_HZ = 20.0  # joint-angle updates per second: each redraws the software-rendered 3D view
 
 
 def hand_force(offset_m: np.ndarray) -> np.ndarray:

@@ -258,7 +258,8 @@ def build_improve_tab(ctx: ClientContext, tab) -> None:
         dialog["modal"], dialog["stroke"] = modal, request.stroke_index
         with modal:
             phase = explain(request.phase)
-            gui.add_html(f"<div>Phase <b>{phase}</b> ({request.phase_index + 1} of {request.phase_total}). "
+            count = f" ({request.phase_index + 1} of {request.phase_total})" if request.phase_total else ""
+            gui.add_html(f"<div>Phase <b>{phase}</b>{count}. "
                          + ("Weigh the chips of this stroke and enter the weight in grams.</div>" if editable else
                             "The browser in control enters the weight (read-only here).</div>"))
             problem = s.stroke_problem(request.stroke_index)

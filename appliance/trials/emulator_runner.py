@@ -35,6 +35,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from appliance.errors import UserError
+from appliance.events import abort_message
 from appliance.trials.stroke_runner import (MAX_COMMANDED_FORCE_N, StrokeOutcome, StrokeRunner, StrokeRunnerError,
                                             validated_rollout)
 from drivers.fri.link import TrajectoryState
@@ -235,8 +236,7 @@ class EmulatorStrokeRunner(StrokeRunner):
             if final.trajectory_state not in (TrajectoryState.ABORTED_FRI, TrajectoryState.ABORTED_LINK_LOSS):
                 break
             self._recover()
-        raise EmulatorRunnerError(f"the move ended {final.trajectory_state.name.lower()}"
-                                  + (f": {final.error}" if final.error else ""))
+        raise EmulatorRunnerError(abort_message(final.trajectory_state, "the move to or from the board"))
 
     def _approach(self, first_point, board_state: dict) -> None:
         target = first_point["cart_pos"].reshape(3, 4).copy()

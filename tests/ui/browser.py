@@ -40,8 +40,9 @@ def sign_in(page, token: str) -> None:
 
 
 def take_control(page) -> None:
-    wait_for_button(page, "Take control").click(timeout=LOAD_TIMEOUT_MS)
-    wait_for_button(page, "Release control", timeout_ms=20_000)
+    # force: no wait for a "stable" box, which takes seconds in a software-rendered page on a loaded machine
+    wait_for_button(page, "Take control").click(timeout=LOAD_TIMEOUT_MS, force=True)
+    wait_for_button(page, "Release control", timeout_ms=LOAD_TIMEOUT_MS)
 
 
 def fill_number(page, label: str, value: float) -> None:
@@ -51,8 +52,8 @@ def fill_number(page, label: str, value: float) -> None:
 
 
 def confirm_motion(page) -> None:
-    page.get_by_text("trajectory length").wait_for(timeout=10_000)
-    button(page, "Confirm motion").click()
+    page.get_by_text("trajectory length").wait_for(timeout=LOAD_TIMEOUT_MS)
+    wait_for_button(page, "Confirm motion").click(force=True, timeout=LOAD_TIMEOUT_MS)
 
 
 def wait_until(predicate, timeout_s: float = 20.0, interval_s: float = 0.05) -> bool:

@@ -93,3 +93,13 @@ def longest_gap(columns: np.ndarray, within: tuple[float, float]) -> float:
 
 def wait_enabled(page, name: str, enabled: bool = True, timeout_s: float = 10.0) -> bool:
     return wait_until(lambda: button(page, name).first.is_enabled() == enabled, timeout_s)
+
+
+def press(page, name: str, timeout_ms: int = 60_000) -> None:
+    """Click the button ``name`` once it is visible and enabled, without Playwright's wait for a
+    "stable" box (two equal animation frames: seconds apart in a software-rendered page on a
+    loaded machine)."""
+    target = button(page, name).first
+    target.wait_for(state="visible", timeout=timeout_ms)
+    assert wait_until(target.is_enabled, timeout_ms / 1000.0), f"{name!r} stays disabled"
+    target.click(force=True, timeout=timeout_ms)

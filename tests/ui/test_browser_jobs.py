@@ -44,6 +44,7 @@ from panel_pages import (  # noqa: E402
     field,
     fill_text,
     longest_gap,
+    press,
     red_columns,
     red_extent,
     wait_enabled,
@@ -70,7 +71,9 @@ def rig(tmp_path_factory, browser_context_factory):
     appliance starts: the first test checks that client's live plots once samples come."""
     data_dir = tmp_path_factory.mktemp("appliance")
     app = Appliance(appliance_config(), data_dir, lockstep=True)
-    panel = Panel(app, port=0, data_dir=data_dir, print_fn=lambda *_a: None).start()
+    # 15 Hz scene updates (the panel's default is 30): less for the software-rendered 3D views of
+    # several browsers on a shared 2-core machine to draw.
+    panel = Panel(app, port=0, data_dir=data_dir, print_fn=lambda *_a: None, scene_hz=15.0).start()
     early = open_panel(browser_context_factory, panel.url)
     wait_text(early, "NO DATA", 90_000)
     rig = {"app": app, "panel": panel, "early": early, "context": browser_context_factory, "data_dir": data_dir}
@@ -148,7 +151,7 @@ def test_scripted_demonstration_is_recorded_under_its_name_replayed_as_a_replay(
         open_tab(page, "Demonstrations")
         fill_text(page, "Name", "first pass")
         choose(page, "Board", "B")
-        button(page, "Run scripted demonstrator").click()
+        press(page, "Run scripted demonstrator")
         wait_text(page, "trajectory length", 10_000)
         preview = page.locator(".mantine-Modal-body").first.inner_text()
         assert "not known" not in preview and "board B" in preview and " s" in preview, preview
@@ -161,11 +164,11 @@ def test_scripted_demonstration_is_recorded_under_its_name_replayed_as_a_replay(
         page.get_by_role("cell", name="first pass", exact=True).first.wait_for(timeout=10_000)
         shot(page, "demonstration_saved")
 
-        button(page, "Replay in 3D").click()
+        press(page, "Replay in 3D")
         wait_text(page, f"REPLAY of episode {new[0].episode_id}", 30_000)  # labelled as a replay while it runs
-        button(page, "Stop replay").click(timeout=10_000)
+        press(page, "Stop replay")
         assert wait_until(lambda: page.get_by_text("REPLAY of episode").count() == 0, 30.0)  # live again
-        button(page, "Replay in 3D").click()
+        press(page, "Replay in 3D")
         wait_text(page, f"REPLAY of episode {new[0].episode_id}", 30_000)
         shot(page, "replay")
         assert "saved episode" in event_log_text(page)
@@ -181,7 +184,7 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_
     panel = rig["panel"]
     try:
         open_tab(page, "Robot")
-        button(page, "Teach").click()
+        press(page, "Teach")
         wait_text(page, "as long as you guide it", 10_000)  # the preview says what depends on the operator
         confirm_motion(page)
         assert wait_until(lambda: app.link_status().mode == "teach", 10.0)
@@ -192,8 +195,9 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_
         client = panel.server.get_clients()[client_id]
         gizmo = client.scene.get_handle_by_name("/hand")
         assert wait_until(lambda: gizmo.visible, 10.0)
-        button(page, "Start recording").click()
-        wait_text(page, "recording episode", 10_000)
+        press(page, "Start recording")
+        wait_text(page, "recording episode", 30_000)
+        episode_id = int(page.get_by_text("recording episode").first.inner_text().split()[-1])
         start_tcp = app.live_state().tcp_pose[:3, 3].copy()
         with screenshot_on_failure(page, ARTIFACTS / "jobs_hand_drag_failed.png"):
             centre = np.asarray(gizmo.position, dtype=float).copy()
@@ -205,20 +209,20 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_
             page.mouse.up()
             assert moved, "the arm did not follow the dragged hand"
         time.sleep(0.5)
-        button(page, "Stop recording").click()
+        press(page, "Stop recording")
         wait_text(page, "saved episode", 10_000)
-        info = next(e for e in app.episodes("demonstration") if e.name == "by hand")
+        info = app.episode_info(episode_id)
         assert not info.flags, info.flags  # the arm stayed in teach mode throughout
         arrays = app.episode_arrays(info.episode_id)
         path = np.ptp(arrays.position_m, axis=0)
         assert np.linalg.norm(path) > 0.01, path
         shot(page, "hand_recorded")
 
-        choose(page, "Episode", f"{info.episode_id}: by hand")
-        button(page, "Delete episode").click()
-        button(page, "Delete").click()
+        choose(page, "Episode", f"{info.episode_id}: {info.name}")
+        press(page, "Delete episode")
+        press(page, "Delete")
         assert wait_until(lambda: all(e.episode_id != info.episode_id for e in app.episodes()), 10.0)
-        assert wait_until(lambda: page.get_by_role("cell", name="by hand", exact=True).count() == 0, 10.0)
+        assert wait_until(lambda: page.get_by_role("cell", name=info.name, exact=True).count() == 0, 30.0)
         assert f"deleted episode {info.episode_id}" in event_log_text(page)
     finally:
         page.close()
@@ -230,10 +234,10 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_and_left_out_o
     try:
         open_tab(page, "Demonstrations")
         fill_text(page, "Name", "still arm")
-        button(page, "Start recording").click()
+        press(page, "Start recording")
         wait_text(page, "recorded while the arm was in hold mode", 10_000)  # told at once, not at the end
         time.sleep(0.5)
-        button(page, "Stop recording").click()
+        press(page, "Stop recording")
         wait_text(page, "FLAGGED", 10_000)
         info = next(e for e in app.episodes("demonstration") if e.name == "still arm")
         assert info.flags and "hold mode" in info.flags[0]
@@ -244,8 +248,24 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_and_left_out_o
         open_tab(page, "Improve")
         assert page.get_by_role("option", name=f"{info.episode_id}: still arm (flagged)").count() == 0
         shot(page, "flagged")
+
+        # A scripted demonstration stopped half-way (STOP pressed): kept, flagged, said at once.
+        open_tab(page, "Demonstrations")
+        fill_text(page, "Name", "interrupted")
+        press(page, "Run scripted demonstrator")
+        confirm_motion(page)
+        wait_text(page, "scripted demonstrator: stroke", 90_000)
+        press(page, "STOP")
+        wait_text(page, "the scripted demonstration failed", 60_000)
+        failed = next(e for e in app.episodes("demonstration") if e.name == "interrupted")
+        assert failed.flags, failed
+        assert "flagged" in event_log_text(page)
+        assert page.get_by_text("scripted demonstrator running").count() == 0
+        shot(page, "failed_demonstration")
     finally:
         page.close()
+        if app.link_status().mode == "stopped":
+            app.reset()
 
 
 # --- the improvement session ---------------------------------------------------------------
@@ -261,14 +281,14 @@ def test_three_strokes_with_the_chip_dialog_a_watcher_an_estop_and_a_handover(ri
         open_tab(watcher, "Improve")
         choose(owner, "Demonstration", f"{demo.episode_id}: first pass")
         choose(owner, "Board", "B")
-        button(owner, "Start session").click()
+        press(owner, "Start session")
         wait_text(owner, "0 of 70 strokes weighed", 20_000)
         wait_text(watcher, "0 of 70 strokes weighed", 20_000)  # the watcher follows the session
         session_id = app.improvement_sessions()[0].session_id
         assert disabled(watcher, "Run next stroke") and disabled(watcher, "Teach")
 
         def run_stroke(number: int) -> None:
-            button(owner, "Run next stroke").click()
+            press(owner, "Run next stroke")
             confirm_motion(owner)
             wait_text(watcher, f"stroke {number} running", 30_000)  # progress of the running stroke
             wait_text(owner, f"Chips weight of stroke {number}", 90_000)
@@ -281,36 +301,36 @@ def test_three_strokes_with_the_chip_dialog_a_watcher_an_estop_and_a_handover(ri
         owner.get_by_text("measured normal force (N)").first.wait_for(timeout=10_000)  # the stroke's profile
         shot(owner, "chip_dialog")
         shot(watcher, "chip_dialog_watcher")
-        button(owner, "Save weight").click()
+        press(owner, "Save weight")
         wait_text(owner, "the field is empty", 10_000)
         fill_text(owner, "Chips (g)", "1.3")
-        button(owner, "Save weight").click()
+        press(owner, "Save weight")
         wait_text(owner, "1 of 70 strokes weighed", 20_000)
         wait_text(watcher, "1 of 70 strokes weighed", 20_000)
 
         run_stroke(2)
         fill_text(owner, "Chips (g)", "14.5")
-        button(owner, "Save weight").click()
+        press(owner, "Save weight")
         wait_text(owner, "14.5 g is 11x the median", 10_000)  # asks before saving a doubtful value
-        button(owner, "Change the value").click()
+        press(owner, "Change the value")
         fill_text(owner, "Chips (g)", "1.2")
-        button(owner, "Save weight").click()
+        press(owner, "Save weight")
         wait_text(owner, "2 of 70 strokes weighed", 20_000)
 
-        button(owner, "Undo last entry").click()
+        press(owner, "Undo last entry")
         wait_text(owner, "Enter stroke 2's weight again", 10_000)
         fill_text(owner, "Chips (g)", "1.25")
-        button(owner, "Save weight").click()
+        press(owner, "Save weight")
         wait_text(owner, "stroke 2 corrected: 1.20 g -> 1.25 g", 10_000)  # confirmed with old and new
 
         run_stroke(3)
         fill_text(owner, "Chips (g)", "1.4")
-        button(owner, "Save weight").click()
+        press(owner, "Save weight")
         wait_text(owner, "3 of 70 strokes weighed", 20_000)
         owner.get_by_text("Correct an entry").click()
         fill_text(owner, "Corrected chips (g)", "1.35")
         fill_text(owner, "Reason", "re-weighed")
-        button(owner, "Save correction").click()
+        press(owner, "Save correction")
         wait_text(owner, "stroke 1 corrected: 1.30 g -> 1.35 g (re-weighed)", 10_000)
         stored = [(w.stroke_index, w.grams) for w in app.resume_improvement(session_id).weights()]
         assert stored == [(0, 1.35), (1, 1.25), (2, 1.4)], stored
@@ -319,7 +339,7 @@ def test_three_strokes_with_the_chip_dialog_a_watcher_an_estop_and_a_handover(ri
 
         # The watcher latches the e-stop: the controlling browser is told who, why and when,
         # and every motion button is disabled until it resets.
-        button(watcher, "STOP").click()
+        press(watcher, "STOP")
         wait_text(owner, "E-STOP latched at", 10_000)
         banner = owner.get_by_text("E-STOP latched at").first.inner_text()
         assert "by browser" in banner and "the STOP button" in banner, banner
@@ -330,21 +350,21 @@ def test_three_strokes_with_the_chip_dialog_a_watcher_an_estop_and_a_handover(ri
         assert not disabled(owner, "Reset e-stop")
         shot(owner, "estop_banner")
         assert "E-STOP" in event_log_text(watcher)
-        button(owner, "Reset e-stop").click()
+        press(owner, "Reset e-stop")
         assert wait_until(lambda: owner.get_by_text("E-STOP latched at").count() == 0, 10.0)
         assert wait_enabled(owner, "Teach")
         assert app.link_status().mode == "hold"
 
         # The watcher asks for control; the controlling browser grants it.
-        button(watcher, "Request control").click()
+        press(watcher, "Request control")
         wait_text(owner, "asks for control", 10_000)
-        button(owner, "Grant control").click()
+        press(owner, "Grant control")
         wait_for_button(watcher, "Release control", 10_000)
         wait_for_button(owner, "Request control", 10_000)
         open_tab(watcher, "Improve")
         assert wait_enabled(watcher, "Run next stroke")
         watcher.get_by_text("Results").click()
-        button(watcher, "Show results").click()
+        press(watcher, "Show results")
         wait_text(watcher, "mean chips (g)", 20_000)
         results = watcher.locator("table").filter(has_text="mean chips (g)").first.inner_text()
         assert "1.33" in results and "None" not in results, results  # mean of 1.35, 1.25, 1.4 to 3 digits
@@ -383,7 +403,7 @@ def test_export_in_each_format_downloads_a_dataset_that_loads(rig, app, tmp_path
         frames = {}
         for fmt in ("lerobot", "hdf5", "csv"):
             choose(page, "Format", fmt)
-            button(page, "Export").click()
+            press(page, "Export")
             wait_text(page, f"exported 1 episode(s) to", 30_000)
             page.get_by_text(f"/exports/{fmt}-").first.wait_for(timeout=30_000)
             download = download_via(page, "Download export")
@@ -415,7 +435,7 @@ def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_tab
     page = open_owner(rig)
     try:
         open_tab(page, "Robot")
-        button(page, "Guided calibration").click()
+        press(page, "Guided calibration")
         wait_text(page, "tilt the tool through", 10_000)
         preview = page.locator(".mantine-Modal-body").first.inner_text()
         assert "not known" not in preview and "0.300 m" in preview, preview
@@ -457,7 +477,7 @@ def test_closing_the_controlling_browser_in_teach_mode_holds_the_robot(rig, app)
     page = open_owner(rig)
     held = panel.held_on_disconnect
     open_tab(page, "Robot")
-    button(page, "Teach").click()
+    press(page, "Teach")
     confirm_motion(page)
     assert wait_until(lambda: app.link_status().mode == "teach", 10.0)
     page.close()

@@ -283,3 +283,30 @@ def test_live_updater_reaches_30_hz(panel_factory):
         assert panel.updater.scene_updates - start >= 27
     finally:
         api.close()
+
+
+def test_an_event_set_off_its_loop_still_wakes_its_waiter_through_the_threadsafe_call():
+    import asyncio
+
+    from ui.viser_threads import make_event_thread_safe
+
+    async def run() -> str:
+        event = asyncio.Event()
+        make_event_thread_safe(event)
+        make_event_thread_safe(event)  # idempotent
+        loop = asyncio.get_running_loop()
+
+        async def waiter() -> str:
+            await event.wait()
+            return "woken"
+
+        task = asyncio.create_task(waiter())
+        await asyncio.sleep(0.01)
+        # what Viser's AsyncMessageBuffer.push does from another thread: set(), then set() through the loop
+        pusher = threading.Thread(target=lambda: (event.set(), loop.call_soon_threadsafe(event.set)))
+        pusher.start()
+        result = await asyncio.wait_for(task, 2.0)
+        pusher.join()
+        return result
+
+    assert asyncio.run(run()) == "woken"

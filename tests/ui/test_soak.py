@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from browser import button, confirm_motion, open_panel, open_tab, take_control, wait_for_button, wait_until  # noqa: E402
 from conftest import ARTIFACTS  # noqa: E402
-from panel_pages import choose, fill_text, wait_text  # noqa: E402
+from panel_pages import choose, fill_text, press, wait_text  # noqa: E402
 
 SOAK_MINUTES = float(os.environ.get("SOAK_MINUTES", "30"))
 SAMPLE_S = 15.0
@@ -65,7 +65,7 @@ class MemoryLog(threading.Thread):
 
 def run_one_stroke(owner, number: int, grams: float) -> bool:
     """Run stroke ``number`` from the panel and enter its weight; False when the stroke was refused."""
-    button(owner, "Run next stroke").click()
+    press(owner, "Run next stroke")
     confirm_motion(owner)
     dialog = owner.get_by_text(f"Chips weight of stroke {number}")
     refused = owner.get_by_text("Refused")
@@ -75,7 +75,7 @@ def run_one_stroke(owner, number: int, grams: float) -> bool:
             close.click()
         return False
     fill_text(owner, "Chips (g)", f"{grams:.2f}")
-    button(owner, "Save weight").click()
+    press(owner, "Save weight")
     wait_text(owner, f"{number} of 70 strokes weighed", 60_000)
     return True
 
@@ -101,7 +101,7 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
         wait_for_button(watcher, "Request control")
         open_tab(owner, "Demonstrations")
         fill_text(owner, "Name", "soak demonstration")
-        button(owner, "Run scripted demonstrator").click()
+        press(owner, "Run scripted demonstrator")
         confirm_motion(owner)
         wait_text(owner, "saved episode", 180_000)
         memory.start()
@@ -111,7 +111,7 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
         open_tab(watcher, "Improve")
         while time.monotonic() < deadline:
             choose(owner, "Demonstration", "1: soak demonstration")
-            button(owner, "Start session").click()
+            press(owner, "Start session")
             wait_text(owner, "0 of 70 strokes weighed", 60_000)
             sessions += 1
             number = 1
