@@ -146,6 +146,7 @@ class LinkWatcher:
             return
         now = time.monotonic()
         losses = st.stats["link_losses"] - prev.stats["link_losses"]
+        link_trouble = st.link_lost or prev.link_lost or losses > 0 or self._lost_since is not None
         if st.link_lost and not prev.link_lost:
             self._lost_since, self._lost_mode = now, prev.mode
             self.log.add("link", f"the link to the robot is lost: no measurement for "
@@ -168,11 +169,11 @@ class LinkWatcher:
         elif st.ft_connected and not prev.ft_connected:
             self.log.add("sensor", "the F/T sensor answers again")
         if st.mode != prev.mode:
-            self._mode_changed(prev, st, losses)
+            self._mode_changed(prev, st, link_trouble)
 
-    def _mode_changed(self, prev, st, losses: int) -> None:
-        if self._was_expected(st.mode):
-            return
+    def _mode_changed(self, prev, st, link_trouble: bool) -> None:
+        if self._was_expected(st.mode) or st.mode in (LinkMode.EXECUTE, LinkMode.TEACH, LinkMode.MONITOR):
+            return  # the link enters these only when asked (a trajectory streamed, a mode set)
         if prev.mode == LinkMode.EXECUTE and st.mode == LinkMode.HOLD:
             return  # a motion ended (an abort is reported above)
         if st.mode == LinkMode.STOPPED:
@@ -185,8 +186,7 @@ class LinkWatcher:
             self.log.add("estop", f"E-STOP: {why}; the arm holds where it is: check the robot, then reset",
                          "error", who="the link's safety guard")
             return
-        cause = "the link to the robot was lost" if (st.link_lost or losses > 0 or self._lost_since) else \
-            "the link changed it"
+        cause = "the link to the robot was lost" if link_trouble else "the link changed it"
         if prev.mode == LinkMode.TEACH:
             self.log.add("mode", f"teach mode ended: {cause}; the arm holds: switch to Teach again", "warning")
         else:

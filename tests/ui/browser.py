@@ -3,12 +3,13 @@ from __future__ import annotations
 
 import time
 
-LOAD_TIMEOUT_MS = 60_000
+LOAD_TIMEOUT_MS = 120_000  # a page on a loaded shared 2-core machine answers in tens of seconds
 
 
 def open_panel(context, url: str):
     """A new page (a new Viser client) with the panel loaded."""
     page = context.new_page()
+    page.set_default_timeout(LOAD_TIMEOUT_MS)
     page.goto(url)
     page.get_by_text("Connecting...").wait_for(state="hidden", timeout=LOAD_TIMEOUT_MS)
     return page
@@ -24,8 +25,36 @@ def wait_for_button(page, name: str, timeout_ms: int = LOAD_TIMEOUT_MS):
     return b
 
 
+def click(locator, timeout_ms: int = LOAD_TIMEOUT_MS) -> None:
+    """Click through the DOM (a dispatched click event, as React handles it).
+
+    A mouse click goes through the browser's input pipeline and waits for rendered frames; a page
+    whose software-rendered 3D view gets a fraction of a core on a loaded machine answers it in
+    minutes, a dispatched event in a second. The element must still be visible (Viser's own state)."""
+    locator.wait_for(state="visible", timeout=timeout_ms)
+    locator.dispatch_event("click", timeout=timeout_ms)
+
+
+_SET_VALUE_JS = """(input, value) => {
+  const setter = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, 'value').set;
+  setter.call(input, value);
+  input.dispatchEvent(new Event('input', {bubbles: true}));
+  input.dispatchEvent(new Event('change', {bubbles: true}));
+}"""
+
+
+def type_into(locator, value: str, timeout_ms: int = LOAD_TIMEOUT_MS) -> None:
+    """Set an input's text through the DOM as React sees typing (see ``click``)."""
+    locator.wait_for(state="visible", timeout=timeout_ms)
+    locator.evaluate(_SET_VALUE_JS, str(value))
+
+
 def open_tab(page, name: str) -> None:
-    page.get_by_role("tab", name=name).click()
+    tab = page.get_by_role("tab", name=name)
+    tab.wait_for(state="visible", timeout=LOAD_TIMEOUT_MS)
+    for event in ("pointerdown", "mousedown", "pointerup", "mouseup", "click"):  # Viser's tabs act on the press
+        tab.dispatch_event(event, {"button": 0, "isPrimary": True})
+    page.locator(f'[role=tab][aria-selected=true][title="{name}"]').wait_for(timeout=LOAD_TIMEOUT_MS)
 
 
 def field(page, label: str):
@@ -40,8 +69,7 @@ def sign_in(page, token: str) -> None:
 
 
 def take_control(page) -> None:
-    # force: no wait for a "stable" box, which takes seconds in a software-rendered page on a loaded machine
-    wait_for_button(page, "Take control").click(timeout=LOAD_TIMEOUT_MS, force=True)
+    click(button(page, "Take control"))
     wait_for_button(page, "Release control", timeout_ms=LOAD_TIMEOUT_MS)
 
 
@@ -53,7 +81,7 @@ def fill_number(page, label: str, value: float) -> None:
 
 def confirm_motion(page) -> None:
     page.get_by_text("trajectory length").wait_for(timeout=LOAD_TIMEOUT_MS)
-    wait_for_button(page, "Confirm motion").click(force=True, timeout=LOAD_TIMEOUT_MS)
+    click(button(page, "Confirm motion"))
 
 
 def wait_until(predicate, timeout_s: float = 20.0, interval_s: float = 0.05) -> bool:

@@ -24,7 +24,7 @@ def checkbox(page, label: str):
     return row.locator("input[type=checkbox]").last
 
 
-def download_via(page, button_name: str, timeout_ms: int = 20_000):
+def download_via(page, button_name: str, timeout_ms: int = 120_000):
     """Click a panel button that sends a file (saved at once); the Playwright Download."""
     with page.expect_download(timeout=timeout_ms) as info:
         button(page, button_name).click()

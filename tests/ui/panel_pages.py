@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from browser import button, wait_until
+from browser import button, click, type_into, wait_until
 
 
 def text_of(page, css: str) -> str:
@@ -14,7 +14,7 @@ def event_log_text(page) -> str:
     return text_of(page, ".event-log")
 
 
-def wait_text(page, text: str, timeout_ms: int = 30_000) -> None:
+def wait_text(page, text: str, timeout_ms: int = 60_000) -> None:
     page.get_by_text(text).first.wait_for(timeout=timeout_ms)
 
 
@@ -33,14 +33,12 @@ def field(page, label: str):
 
 def choose(page, label: str, option: str) -> None:
     """Pick ``option`` in the visible Viser dropdown labelled ``label``."""
-    _row(page, label).locator("input:not([type=hidden])").last.click()
-    page.get_by_role("option", name=option, exact=True).click()
+    click(_row(page, label).locator("input:not([type=hidden])").last)
+    click(page.get_by_role("option", name=option, exact=True))
 
 
 def fill_text(page, label: str, value: str) -> None:
-    box = field(page, label)
-    box.fill(value)
-    box.press("Enter")
+    type_into(field(page, label), value)
 
 
 _RED_COLUMNS_JS = """(title) => {
@@ -95,11 +93,9 @@ def wait_enabled(page, name: str, enabled: bool = True, timeout_s: float = 10.0)
     return wait_until(lambda: button(page, name).first.is_enabled() == enabled, timeout_s)
 
 
-def press(page, name: str, timeout_ms: int = 60_000) -> None:
-    """Click the button ``name`` once it is visible and enabled, without Playwright's wait for a
-    "stable" box (two equal animation frames: seconds apart in a software-rendered page on a
-    loaded machine)."""
+def press(page, name: str, timeout_ms: int = 120_000) -> None:
+    """Click the button ``name`` once it is visible and enabled (browser.click: through the DOM)."""
     target = button(page, name).first
     target.wait_for(state="visible", timeout=timeout_ms)
     assert wait_until(target.is_enabled, timeout_ms / 1000.0), f"{name!r} stays disabled"
-    target.click(force=True, timeout=timeout_ms)
+    click(target, timeout_ms)

@@ -20,6 +20,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from browser import (  # noqa: E402
     button,
+    click,
     confirm_motion,
     open_panel,
     open_tab,
@@ -75,7 +76,7 @@ def rig(tmp_path_factory, browser_context_factory):
     # several browsers on a shared 2-core machine to draw.
     panel = Panel(app, port=0, data_dir=data_dir, print_fn=lambda *_a: None, scene_hz=15.0).start()
     early = open_panel(browser_context_factory, panel.url)
-    wait_text(early, "NO DATA", 90_000)
+    wait_text(early, "NO DATA", 120_000)
     rig = {"app": app, "panel": panel, "early": early, "context": browser_context_factory, "data_dir": data_dir}
     try:
         yield rig
@@ -132,13 +133,13 @@ def test_live_plots_of_a_client_connected_before_the_first_sample_roll_and_show_
     assert moved and min(moved) < -0.15, seen
     assert seen[:, 2].min() < 0.8, seen  # no points at the right end for the seconds without measurements
     assert "the link to the robot is lost" in event_log_text(page)
-    wait_text(page, "the link to the robot was lost for", 60_000)
+    wait_text(page, "the link to the robot was lost for", 120_000)
 
     def drawn_again() -> bool:  # samples again at the right end
         extent = red_extent(red_columns(page, "Normal force (N)"))
         return extent is not None and extent[1] > 0.9
 
-    assert wait_until(drawn_again, 30.0), red_extent(red_columns(page, "Normal force (N)"))
+    assert wait_until(drawn_again, 60.0), red_extent(red_columns(page, "Normal force (N)"))
     shot(page, "plots_after_gap")
 
 
@@ -152,24 +153,24 @@ def test_scripted_demonstration_is_recorded_under_its_name_replayed_as_a_replay(
         fill_text(page, "Name", "first pass")
         choose(page, "Board", "B")
         press(page, "Run scripted demonstrator")
-        wait_text(page, "trajectory length", 10_000)
+        wait_text(page, "trajectory length", 120_000)
         preview = page.locator(".mantine-Modal-body").first.inner_text()
         assert "not known" not in preview and "board B" in preview and " s" in preview, preview
         confirm_motion(page)
-        wait_text(page, "scripted demonstrator:", 20_000)  # its progress, phase by phase
-        wait_text(page, "saved episode", 90_000)
+        wait_text(page, "scripted demonstrator:", 120_000)  # its progress, phase by phase
+        wait_text(page, "saved episode", 120_000)
         new = [e for e in app.episodes("demonstration") if e.name == "first pass"]
         assert len(new) == 1 and new[0].board == "B" and not new[0].flags, new
         assert new[0].duration_s > 0.5 and new[0].peak_force_n > 1.0
-        page.get_by_role("cell", name="first pass", exact=True).first.wait_for(timeout=10_000)
+        page.get_by_role("cell", name="first pass", exact=True).first.wait_for(timeout=120_000)
         shot(page, "demonstration_saved")
 
         press(page, "Replay in 3D")
-        wait_text(page, f"REPLAY of episode {new[0].episode_id}", 30_000)  # labelled as a replay while it runs
+        wait_text(page, f"REPLAY of episode {new[0].episode_id}", 120_000)  # labelled as a replay while it runs
         press(page, "Stop replay")
-        assert wait_until(lambda: page.get_by_text("REPLAY of episode").count() == 0, 30.0)  # live again
+        assert wait_until(lambda: page.get_by_text("REPLAY of episode").count() == 0, 60.0)  # live again
         press(page, "Replay in 3D")
-        wait_text(page, f"REPLAY of episode {new[0].episode_id}", 30_000)
+        wait_text(page, f"REPLAY of episode {new[0].episode_id}", 120_000)
         shot(page, "replay")
         assert "saved episode" in event_log_text(page)
     finally:
@@ -185,18 +186,18 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_
     try:
         open_tab(page, "Robot")
         press(page, "Teach")
-        wait_text(page, "as long as you guide it", 10_000)  # the preview says what depends on the operator
+        wait_text(page, "as long as you guide it", 120_000)  # the preview says what depends on the operator
         confirm_motion(page)
-        assert wait_until(lambda: app.link_status().mode == "teach", 10.0)
+        assert wait_until(lambda: app.link_status().mode == "teach", 60.0)
         open_tab(page, "Demonstrations")
         fill_text(page, "Name", "by hand")
         page.get_by_text("Teach with the hand (emulator)", exact=True).click()
         client_id = panel.arbiter.owner
         client = panel.server.get_clients()[client_id]
         gizmo = client.scene.get_handle_by_name("/hand")
-        assert wait_until(lambda: gizmo.visible, 10.0)
+        assert wait_until(lambda: gizmo.visible, 60.0)
         press(page, "Start recording")
-        wait_text(page, "recording episode", 30_000)
+        wait_text(page, "recording episode", 120_000)
         episode_id = int(page.get_by_text("recording episode").first.inner_text().split()[-1])
         start_tcp = app.live_state().tcp_pose[:3, 3].copy()
         with screenshot_on_failure(page, ARTIFACTS / "jobs_hand_drag_failed.png"):
@@ -205,12 +206,12 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_
             time.sleep(0.6)
             press_drag(page, scene_pixels(page, pose, centre + 0.08 * np.eye(3)[0]),
                        scene_pixels(page, pose, centre + 0.12 * np.eye(3)[0]))
-            moved = wait_until(lambda: np.linalg.norm(app.live_state().tcp_pose[:3, 3] - start_tcp) > 0.01, 15.0)
+            moved = wait_until(lambda: np.linalg.norm(app.live_state().tcp_pose[:3, 3] - start_tcp) > 0.01, 40.0)
             page.mouse.up()
             assert moved, "the arm did not follow the dragged hand"
         time.sleep(0.5)
         press(page, "Stop recording")
-        wait_text(page, "saved episode", 10_000)
+        wait_text(page, "saved episode", 120_000)
         info = app.episode_info(episode_id)
         assert not info.flags, info.flags  # the arm stayed in teach mode throughout
         arrays = app.episode_arrays(info.episode_id)
@@ -221,8 +222,8 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_
         choose(page, "Episode", f"{info.episode_id}: {info.name}")
         press(page, "Delete episode")
         press(page, "Delete")
-        assert wait_until(lambda: all(e.episode_id != info.episode_id for e in app.episodes()), 10.0)
-        assert wait_until(lambda: page.get_by_role("cell", name=info.name, exact=True).count() == 0, 30.0)
+        assert wait_until(lambda: all(e.episode_id != info.episode_id for e in app.episodes()), 60.0)
+        assert wait_until(lambda: page.get_by_role("cell", name=info.name, exact=True).count() == 0, 60.0)
         assert f"deleted episode {info.episode_id}" in event_log_text(page)
     finally:
         page.close()
@@ -235,15 +236,15 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_and_left_out_o
         open_tab(page, "Demonstrations")
         fill_text(page, "Name", "still arm")
         press(page, "Start recording")
-        wait_text(page, "recorded while the arm was in hold mode", 10_000)  # told at once, not at the end
+        wait_text(page, "recorded while the arm was in hold mode", 120_000)  # told at once, not at the end
         time.sleep(0.5)
         press(page, "Stop recording")
-        wait_text(page, "FLAGGED", 10_000)
+        wait_text(page, "FLAGGED", 120_000)
         info = next(e for e in app.episodes("demonstration") if e.name == "still arm")
         assert info.flags and "hold mode" in info.flags[0]
         open_tab(page, "Datasets")
         label = f"{info.episode_id}: still arm (flagged)"
-        wait_text(page, label, 10_000)
+        wait_text(page, label, 120_000)
         assert not checkbox(page, label).is_checked()  # exported only when chosen
         open_tab(page, "Improve")
         assert page.get_by_role("option", name=f"{info.episode_id}: still arm (flagged)").count() == 0
@@ -254,9 +255,9 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_and_left_out_o
         fill_text(page, "Name", "interrupted")
         press(page, "Run scripted demonstrator")
         confirm_motion(page)
-        wait_text(page, "scripted demonstrator: stroke", 90_000)
+        wait_text(page, "scripted demonstrator: stroke", 120_000)
         press(page, "STOP")
-        wait_text(page, "the scripted demonstration failed", 60_000)
+        wait_text(page, "the scripted demonstration failed", 120_000)
         failed = next(e for e in app.episodes("demonstration") if e.name == "interrupted")
         assert failed.flags, failed
         assert "flagged" in event_log_text(page)
@@ -282,68 +283,68 @@ def test_three_strokes_with_the_chip_dialog_a_watcher_an_estop_and_a_handover(ri
         choose(owner, "Demonstration", f"{demo.episode_id}: first pass")
         choose(owner, "Board", "B")
         press(owner, "Start session")
-        wait_text(owner, "0 of 70 strokes weighed", 20_000)
-        wait_text(watcher, "0 of 70 strokes weighed", 20_000)  # the watcher follows the session
+        wait_text(owner, "0 of 70 strokes weighed", 120_000)
+        wait_text(watcher, "0 of 70 strokes weighed", 120_000)  # the watcher follows the session
         session_id = app.improvement_sessions()[0].session_id
         assert disabled(watcher, "Run next stroke") and disabled(watcher, "Teach")
 
         def run_stroke(number: int) -> None:
             press(owner, "Run next stroke")
             confirm_motion(owner)
-            wait_text(watcher, f"stroke {number} running", 30_000)  # progress of the running stroke
-            wait_text(owner, f"Chips weight of stroke {number}", 90_000)
+            wait_text(watcher, f"stroke {number} running", 120_000)  # progress of the running stroke
+            wait_text(owner, f"Chips weight of stroke {number}", 120_000)
 
         run_stroke(1)
-        wait_text(watcher, "Chips weight of stroke 1", 20_000)
+        wait_text(watcher, "Chips weight of stroke 1", 120_000)
         assert field(watcher, "Chips (g)").is_disabled()  # read-only for the watcher
         assert watcher.get_by_role("button", name="Save weight").count() == 0
         assert field(owner, "Chips (g)").input_value() == ""  # starts empty, not 0
-        owner.get_by_text("measured normal force (N)").first.wait_for(timeout=10_000)  # the stroke's profile
+        owner.get_by_text("measured normal force (N)").first.wait_for(timeout=120_000)  # the stroke's profile
         shot(owner, "chip_dialog")
         shot(watcher, "chip_dialog_watcher")
         press(owner, "Save weight")
-        wait_text(owner, "the field is empty", 10_000)
+        wait_text(owner, "the field is empty", 120_000)
         fill_text(owner, "Chips (g)", "1.3")
         press(owner, "Save weight")
-        wait_text(owner, "1 of 70 strokes weighed", 20_000)
-        wait_text(watcher, "1 of 70 strokes weighed", 20_000)
+        wait_text(owner, "1 of 70 strokes weighed", 120_000)
+        wait_text(watcher, "1 of 70 strokes weighed", 120_000)
 
         run_stroke(2)
         fill_text(owner, "Chips (g)", "14.5")
         press(owner, "Save weight")
-        wait_text(owner, "14.5 g is 11x the median", 10_000)  # asks before saving a doubtful value
+        wait_text(owner, "14.5 g is 11x the median", 120_000)  # asks before saving a doubtful value
         press(owner, "Change the value")
         fill_text(owner, "Chips (g)", "1.2")
         press(owner, "Save weight")
-        wait_text(owner, "2 of 70 strokes weighed", 20_000)
+        wait_text(owner, "2 of 70 strokes weighed", 120_000)
 
         press(owner, "Undo last entry")
-        wait_text(owner, "Enter stroke 2's weight again", 10_000)
+        wait_text(owner, "Enter stroke 2's weight again", 120_000)
         fill_text(owner, "Chips (g)", "1.25")
         press(owner, "Save weight")
-        wait_text(owner, "stroke 2 corrected: 1.20 g -> 1.25 g", 10_000)  # confirmed with old and new
+        wait_text(owner, "stroke 2 corrected: 1.20 g -> 1.25 g", 120_000)  # confirmed with old and new
 
         run_stroke(3)
         fill_text(owner, "Chips (g)", "1.4")
         press(owner, "Save weight")
-        wait_text(owner, "3 of 70 strokes weighed", 20_000)
-        owner.get_by_text("Correct an entry").click()
+        wait_text(owner, "3 of 70 strokes weighed", 120_000)
+        click(owner.get_by_text("Correct an entry"))
         fill_text(owner, "Corrected chips (g)", "1.35")
         fill_text(owner, "Reason", "re-weighed")
         press(owner, "Save correction")
-        wait_text(owner, "stroke 1 corrected: 1.30 g -> 1.35 g (re-weighed)", 10_000)
+        wait_text(owner, "stroke 1 corrected: 1.30 g -> 1.35 g (re-weighed)", 120_000)
         stored = [(w.stroke_index, w.grams) for w in app.resume_improvement(session_id).weights()]
         assert stored == [(0, 1.35), (1, 1.25), (2, 1.4)], stored
-        wait_text(watcher, "3 of 70 strokes weighed", 20_000)
+        wait_text(watcher, "3 of 70 strokes weighed", 120_000)
         shot(owner, "after_three_strokes")
 
         # The watcher latches the e-stop: the controlling browser is told who, why and when,
         # and every motion button is disabled until it resets.
         press(watcher, "STOP")
-        wait_text(owner, "E-STOP latched at", 10_000)
+        wait_text(owner, "E-STOP latched at", 120_000)
         banner = owner.get_by_text("E-STOP latched at").first.inner_text()
         assert "by browser" in banner and "the STOP button" in banner, banner
-        assert wait_until(lambda: disabled(owner, "Run next stroke"), 10.0)
+        assert wait_until(lambda: disabled(owner, "Run next stroke"), 60.0)
         open_tab(owner, "Robot")
         for name in MOTION_BUTTONS:
             assert disabled(owner, name), name
@@ -351,21 +352,21 @@ def test_three_strokes_with_the_chip_dialog_a_watcher_an_estop_and_a_handover(ri
         shot(owner, "estop_banner")
         assert "E-STOP" in event_log_text(watcher)
         press(owner, "Reset e-stop")
-        assert wait_until(lambda: owner.get_by_text("E-STOP latched at").count() == 0, 10.0)
-        assert wait_enabled(owner, "Teach")
+        assert wait_until(lambda: owner.get_by_text("E-STOP latched at").count() == 0, 60.0)
+        assert wait_enabled(owner, "Teach", timeout_s=60.0)
         assert app.link_status().mode == "hold"
 
         # The watcher asks for control; the controlling browser grants it.
         press(watcher, "Request control")
-        wait_text(owner, "asks for control", 10_000)
+        wait_text(owner, "asks for control", 120_000)
         press(owner, "Grant control")
-        wait_for_button(watcher, "Release control", 10_000)
-        wait_for_button(owner, "Request control", 10_000)
+        wait_for_button(watcher, "Release control", 120_000)
+        wait_for_button(owner, "Request control", 120_000)
         open_tab(watcher, "Improve")
-        assert wait_enabled(watcher, "Run next stroke")
-        watcher.get_by_text("Results").click()
+        assert wait_enabled(watcher, "Run next stroke", timeout_s=60.0)
+        click(watcher.get_by_text("Results"))
         press(watcher, "Show results")
-        wait_text(watcher, "mean chips (g)", 20_000)
+        wait_text(watcher, "mean chips (g)", 120_000)
         results = watcher.locator("table").filter(has_text="mean chips (g)").first.inner_text()
         assert "1.33" in results and "None" not in results, results  # mean of 1.35, 1.25, 1.4 to 3 digits
         shot(watcher, "results")
@@ -392,20 +393,20 @@ def test_export_in_each_format_downloads_a_dataset_that_loads(rig, app, tmp_path
     try:
         open_tab(page, "Datasets")
         mine = f"{demo.episode_id}: first pass"
-        wait_text(page, mine, 10_000)
+        wait_text(page, mine, 120_000)
         # the session's strokes are listed too (the checklist followed the store): choose the demonstration only
         rollouts = page.locator("label").filter(has_text=" · rollout").all_inner_texts()
         assert len(rollouts) == 3, rollouts
         for label in rollouts:
-            page.get_by_text(label, exact=True).click()
-            assert wait_until(lambda label=label: not checkbox(page, label).is_checked(), 10.0), label
+            click(page.get_by_text(label, exact=True))
+            assert wait_until(lambda label=label: not checkbox(page, label).is_checked(), 60.0), label
         assert checkbox(page, mine).is_checked()
         frames = {}
         for fmt in ("lerobot", "hdf5", "csv"):
             choose(page, "Format", fmt)
             press(page, "Export")
-            wait_text(page, f"exported 1 episode(s) to", 30_000)
-            page.get_by_text(f"/exports/{fmt}-").first.wait_for(timeout=30_000)
+            wait_text(page, f"exported 1 episode(s) to", 120_000)
+            page.get_by_text(f"/exports/{fmt}-").first.wait_for(timeout=120_000)
             download = download_via(page, "Download export")
             root = _unzip(download, tmp_path / fmt)
             if fmt == "csv":
@@ -421,7 +422,7 @@ def test_export_in_each_format_downloads_a_dataset_that_loads(rig, app, tmp_path
             else:
                 table = pq.read_table(root / "data" / "chunk-000" / "file-000.parquet")
                 frames[fmt] = table.num_rows
-            wait_text(page, f"exported 1 episode(s) as {fmt}", 10_000)  # in the event log
+            wait_text(page, f"exported 1 episode(s) as {fmt}", 120_000)  # in the event log
         shot(page, "export")
         assert frames == {fmt: len(expected) for fmt in frames}, (frames, len(expected), fps)
     finally:
@@ -436,11 +437,11 @@ def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_tab
     try:
         open_tab(page, "Robot")
         press(page, "Guided calibration")
-        wait_text(page, "tilt the tool through", 10_000)
+        wait_text(page, "tilt the tool through", 120_000)
         preview = page.locator(".mantine-Modal-body").first.inner_text()
         assert "not known" not in preview and "0.300 m" in preview, preview
         confirm_motion(page)
-        wait_text(page, "calibrating (", 20_000)
+        wait_text(page, "calibrating (", 120_000)
         wait_text(page, "Calibration result", 120_000)
         table = page.locator("table").filter(has_text="tool mass (kg)").first.inner_text()
         assert "None" not in table and "condition number" in table
@@ -463,7 +464,7 @@ def test_login_with_token_and_refusal_without(rig, app, tmp_path):
         wait_for_button(page, "Sign in")
         assert button(page, "STOP").count() == 0
         sign_in(page, "not-the-token")
-        wait_text(page, "Wrong token.", 10_000)
+        wait_text(page, "Wrong token.", 120_000)
         assert button(page, "STOP").count() == 0 and button(page, "Take control").count() == 0
         sign_in(page, (tmp_path / TOKEN_FILE).read_text().strip())
         wait_for_button(page, "STOP")
@@ -479,9 +480,9 @@ def test_closing_the_controlling_browser_in_teach_mode_holds_the_robot(rig, app)
     open_tab(page, "Robot")
     press(page, "Teach")
     confirm_motion(page)
-    assert wait_until(lambda: app.link_status().mode == "teach", 10.0)
+    assert wait_until(lambda: app.link_status().mode == "teach", 60.0)
     page.close()
-    assert wait_until(lambda: app.link_status().mode == "hold", 10.0)
+    assert wait_until(lambda: app.link_status().mode == "hold", 60.0)
     assert panel.held_on_disconnect == held + 1 and panel.arbiter.owner is None
 
 
@@ -489,7 +490,7 @@ def test_stopping_tells_every_browser_and_leaves_no_traceback(rig, caplog):
     page = open_panel(rig["context"], rig["panel"].url)
     wait_for_button(page, "Take control")
     rig["panel"].stop()
-    wait_text(page, "The appliance stopped at", 10_000)
+    wait_text(page, "The appliance stopped at", 120_000)
     shot(page, "stopped")
     rig["app"].stop()
     time.sleep(0.5)
