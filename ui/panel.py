@@ -38,6 +38,8 @@ DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "sim" / "models" / "scene_
 LOGIN_FAILURE_DELAY_S = 1.0  # slows guessing; runs on the callback pool, not the event loop
 STORE_EVENT_KINDS = ("recording", "store", "recovery", "session", "appliance")  # events after which lists are refreshed
 STOP_NOTICE_S = 0.5  # time for the "appliance stopped" banner to reach the browsers before the server closes
+NOTICE_S = 20.0  # how long a warning or an error (not an e-stop) is shown as a toast
+REPEAT_NOTICE_S = 60.0  # the same message is not toasted again within this time
 
 
 class PanelError(UserError):
@@ -196,6 +198,7 @@ class ClientSession:
         self._release = None
         self._request = None
         self._requested = False
+        self._told: dict[str, float] = {}  # message -> when it was last toasted here
 
     @property
     def admitted(self) -> bool:
@@ -304,11 +307,15 @@ class ClientSession:
         """A warning or an error from the appliance, told to this browser at once."""
         if self.ctx is None:
             return
+        now = time.monotonic()
+        if now - self._told.get(event.message, -1e9) < REPEAT_NOTICE_S:
+            return  # the same words again (a link that keeps dropping): the event log counts them
+        self._told[event.message] = now
         title = "E-STOP" if event.kind == "estop" else ("Error" if event.level == "error" else "Warning")
-        error = event.level == "error"
-        # Errors stay until closed; warnings close after a while (the event log keeps both).
-        self.client.add_notification(title, event.message, color="red" if error else "orange",
-                                     with_close_button=True, auto_close_seconds=None if error else 30.0)
+        # An e-stop stays until closed; the rest close after a while (the event log keeps everything).
+        self.client.add_notification(title, event.message, color="red" if event.level == "error" else "orange",
+                                     with_close_button=True,
+                                     auto_close_seconds=None if event.kind == "estop" else NOTICE_S)
 
     def refresh_lists(self) -> None:
         if self.ctx is None:

@@ -32,8 +32,12 @@ def field(page, label: str):
 
 
 def choose(page, label: str, option: str) -> None:
-    """Pick ``option`` in the visible Viser dropdown labelled ``label``."""
-    click(_row(page, label).locator("input:not([type=hidden])").last)
+    """Pick ``option`` in the visible Viser dropdown labelled ``label`` (nothing to do when it shows it)."""
+    box = _row(page, label).locator("input:not([type=hidden])").last
+    box.wait_for(state="visible")
+    if box.input_value() == option:
+        return
+    click(box)
     click(page.get_by_role("option", name=option, exact=True))
 
 
@@ -76,17 +80,6 @@ def red_extent(columns: np.ndarray) -> tuple[float, float] | None:
     if len(where) == 0:
         return None
     return where[0] / len(columns), where[-1] / len(columns)
-
-
-def longest_gap(columns: np.ndarray, within: tuple[float, float]) -> float:
-    """The longest run without red inside ``within`` (fractions of the width), as a fraction of the width."""
-    n = len(columns)
-    part = columns[int(within[0] * n):int(within[1] * n) + 1]
-    best = run = 0
-    for has_red in part:
-        run = 0 if has_red else run + 1
-        best = max(best, run)
-    return best / n
 
 
 def wait_enabled(page, name: str, enabled: bool = True, timeout_s: float = 10.0) -> bool:

@@ -44,7 +44,6 @@ from panel_pages import (  # noqa: E402
     event_log_text,
     field,
     fill_text,
-    longest_gap,
     press,
     red_columns,
     red_extent,
@@ -191,7 +190,7 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_
         assert wait_until(lambda: app.link_status().mode == "teach", 60.0)
         open_tab(page, "Demonstrations")
         fill_text(page, "Name", "by hand")
-        page.get_by_text("Teach with the hand (emulator)", exact=True).click()
+        click(page.get_by_text("Teach with the hand (emulator)", exact=True))
         client_id = panel.arbiter.owner
         client = panel.server.get_clients()[client_id]
         gizmo = client.scene.get_handle_by_name("/hand")

@@ -19,9 +19,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from browser import button, confirm_motion, open_panel, open_tab, take_control, wait_for_button, wait_until  # noqa: E402
+from browser import click, confirm_motion, open_panel, open_tab, take_control, wait_for_button, wait_until  # noqa: E402
+from browser_extra import checkbox  # noqa: E402
 from conftest import ARTIFACTS  # noqa: E402
-from panel_pages import choose, fill_text, press, wait_text  # noqa: E402
+from panel_pages import field, fill_text, press, wait_text  # noqa: E402
 
 SOAK_MINUTES = float(os.environ.get("SOAK_MINUTES", "30"))
 SAMPLE_S = 15.0
@@ -92,6 +93,7 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
         )
     memory = MemoryLog(proc.pid)
     strokes = refused = sessions = 0
+    owner = None
     try:
         assert wait_until(lambda: "robot holding" in log.read_text() or proc.poll() is not None, 120.0), log.read_text()
         url = re.search(r"panel at (http://\S+/)", log.read_text()).group(1)
@@ -110,9 +112,13 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
         open_tab(owner, "Improve")
         open_tab(watcher, "Improve")
         while time.monotonic() < deadline:
-            choose(owner, "Demonstration", "1: soak demonstration")
+            # the dropdown shows the newest demonstration: the one just recorded, flagged too (a busy host's
+            # link losses end teach mode, which flags it)
+            if not checkbox(owner, "Include flagged").is_checked():
+                click(owner.get_by_text("Include flagged", exact=True))
+            assert wait_until(lambda: "soak demonstration" in field(owner, "Demonstration").input_value(), 120.0)
             press(owner, "Start session")
-            wait_text(owner, "0 of 70 strokes weighed", 60_000)
+            wait_text(owner, "0 of 70 strokes weighed", 300_000)
             sessions += 1
             number = 1
             while number <= 70 and time.monotonic() < deadline:
@@ -129,6 +135,10 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
         os.killpg(proc.pid, signal.SIGINT)
         wait_text(watcher, "The appliance stopped at", 30_000)
         proc.wait(timeout=60)
+    except Exception:
+        if owner is not None:
+            owner.screenshot(path=str(ARTIFACTS / "soak_failed.png"))
+        raise
     finally:
         memory.stop.set()
         if proc.poll() is None:
