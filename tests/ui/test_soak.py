@@ -1,4 +1,4 @@
-"""Soak (make soak): `appliance serve` on the real-time emulator for SOAK_MINUTES (default 30) with
+"""Soak (make soak): `appliance serve` on the emulator for SOAK_MINUTES (default 30) with
 two browsers connected, the one in control running planing strokes through the panel and entering
 their chips weights, the other watching. At the end Ctrl-C (SIGINT to the process group): the
 browsers are told the appliance stopped, the log has no traceback, and the appliance process's
@@ -25,6 +25,10 @@ from conftest import ARTIFACTS  # noqa: E402
 from panel_pages import field, fill_text, press, wait_text  # noqa: E402
 
 SOAK_MINUTES = float(os.environ.get("SOAK_MINUTES", "30"))
+# Lockstep by default: on a shared 2-core machine under load the real-time link loses measurements
+# for 0.1 s every few seconds, which ends teach mode and aborts strokes (told and flagged, but then
+# the soak runs no strokes). SOAK_REALTIME=1 soaks the real-time emulator.
+REALTIME = os.environ.get("SOAK_REALTIME", "") == "1"
 SAMPLE_S = 15.0
 MAX_GROWTH_MB = 30.0  # resident memory of the appliance process, second half of the soak, fitted line
 
@@ -88,7 +92,8 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
     log = tmp_path / "serve.log"
     with open(log, "w") as out:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "appliance", "--config", str(config), "--data-dir", str(tmp_path / "data"), "serve"],
+            [sys.executable, "-m", "appliance", "--config", str(config), "--data-dir", str(tmp_path / "data"), "serve"]
+            + ([] if REALTIME else ["--lockstep"]),
             stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
         )
     memory = MemoryLog(proc.pid)
