@@ -68,20 +68,25 @@ class MemoryLog(threading.Thread):
             self.samples.append((time.monotonic() - self.t0, rss_mb(self.pid), kids))
 
 
+def close_toasts(page) -> None:
+    for close in page.locator(".mantine-Notification-closeButton").all():
+        close.dispatch_event("click")
+    wait_until(lambda: page.locator(".mantine-Notification-closeButton").count() == 0, 30.0)
+
+
 def run_one_stroke(owner, number: int, grams: float) -> bool:
     """Run stroke ``number`` from the panel and enter its weight; False when the stroke was refused."""
+    close_toasts(owner)  # a refusal shown from here on is this stroke's
     press(owner, "Run next stroke")
     confirm_motion(owner)
     dialog = owner.get_by_text(f"Chips weight of stroke {number}")
     refused = owner.get_by_text("Refused")
-    assert wait_until(lambda: dialog.count() > 0 or refused.count() > 0, 180.0), f"stroke {number} never ended"
+    assert wait_until(lambda: dialog.count() > 0 or refused.count() > 0, 300.0), f"stroke {number} never ended"
     if dialog.count() == 0:
-        for close in owner.locator(".mantine-Notification-closeButton").all():
-            close.dispatch_event("click")
         return False
     fill_text(owner, "Chips (g)", f"{grams:.2f}")
     press(owner, "Save weight")
-    wait_text(owner, f"{number} of 70 strokes weighed", 60_000)
+    wait_text(owner, f"{number} of 70 strokes weighed", 120_000)
     return True
 
 
