@@ -12,6 +12,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from drivers.fri.peer import PeerConfigError, resolve_host
 from drivers.fri.safety import SafetyLimits
 
 
@@ -30,6 +31,10 @@ class RobotConfig:
     listen_host: str = "127.0.0.1"  # where the FRI remote side binds
     listen_port: int = 49938
     cycle_ms: float = 1.0
+    # The one controller the link answers: the KRC's address ('' = the first
+    # sender of a plausible measurement, locked) and source port (0 = any).
+    krc_host: str = ""
+    krc_port: int = 0
 
 
 @dataclass
@@ -37,6 +42,18 @@ class EmulatorConfig:
     scene: str = "planing"
     lockstep: bool = False
     control_port: int = 0  # 0: any free loopback port
+    black_box: bool = False  # `appliance emulator`: FRI, CAN and the balance only, no control channel
+
+
+@dataclass
+class ScaleConfig:
+    """The lab balance for the chips (drivers/scale). port "": none, the operator types the weights."""
+
+    port: str = ""  # e.g. "/dev/ttyUSB0" (any pyserial URL)
+    baud: int = 9600
+    protocol: str = "mt-sics"  # or "continuous"
+    stable_timeout_s: float = 10.0  # a stable reading after the chips are in
+    load_timeout_s: float = 60.0  # the operator tipping the chips in after the zero
 
 
 @dataclass
@@ -63,29 +80,68 @@ class PanelConfig:
 
 
 @dataclass
+class ExecutorConfig:
+    """Batches of simulated rollouts (appliance/executor): where they run."""
+    backend: str = "auto"  # "auto", "in-process", "processes" or "ray"
+    workers: int = 0  # 0: the free cores (processes), the cluster's CPUs (ray)
+    ray_address: str = "local"  # "local" (a private Ray on this machine), "auto", "ray://head:10001"
+    rollout_timeout_s: float = 300.0  # a rollout running longer is rerun on a fresh worker
+
+
+@dataclass
 class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     emulator: EmulatorConfig = field(default_factory=EmulatorConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     limits: SafetyLimits = field(default_factory=SafetyLimits)  # [limits]: drivers/fri/safety.py
     panel: PanelConfig = field(default_factory=PanelConfig)
+    scale: ScaleConfig = field(default_factory=ScaleConfig)
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
 
     def validate(self) -> "Config":
         _one_of("robot.hardware", self.robot.hardware, ("emulator", "krc"))
         _one_of("sensor.protocol", self.sensor.protocol, ("netcanoem", "netft-can", "rdt", "none"))
         _one_of("sensor.calibration", self.sensor.calibration, ("SI-145-5", "SI-580-20"))
         _port("robot.listen_port", self.robot.listen_port, allow_zero=True)
+        _port("robot.krc_port", self.robot.krc_port, allow_zero=True)
+        if self.robot.krc_host:
+            try:
+                resolve_host(self.robot.krc_host)
+            except PeerConfigError as exc:
+                raise ConfigError(f"robot.krc_host: {exc}") from None
         _port("emulator.control_port", self.emulator.control_port, allow_zero=True)
         _port("sensor.port", self.sensor.port, allow_zero=True)
         _port("panel.port", self.panel.port, allow_zero=True)
         if not 1.0 <= self.robot.cycle_ms <= 100.0:
             raise ConfigError(f"robot.cycle_ms must be 1..100 ms (FRI's range), got {self.robot.cycle_ms}")
+        try:
+            self.limits.check_cycle(self.robot.cycle_ms / 1000.0)
+        except ValueError as exc:
+            raise ConfigError(f"[limits] {exc} (robot.cycle_ms = {self.robot.cycle_ms:g})") from None
         pose = self.sensor.pose_in_robot_frame
         if pose and (len(pose) != 6 or not all(isinstance(v, (int, float)) for v in pose)):
             raise ConfigError("sensor.pose_in_robot_frame must be 6 numbers: x, y, z (m), rotation vector (rad)")
+        _one_of("executor.backend", self.executor.backend, ("auto", "in-process", "processes", "ray"))
+        if self.executor.workers < 0 or not self.executor.rollout_timeout_s > 0:
+            raise ConfigError("executor.workers must be >= 0 (0: automatic) and executor.rollout_timeout_s > 0")
         if not 0 <= self.sensor.base_id <= 0x7F:
             raise ConfigError(f"sensor.base_id must be 0..0x7F, got {self.sensor.base_id:#x}")
+        self._validate_scale()
         return self
+
+    def _validate_scale(self) -> None:
+        from drivers.scale import ScaleSettings
+
+        scale = self.scale
+        _one_of("scale.protocol", scale.protocol, ("mt-sics", "continuous"))
+        for key in ("stable_timeout_s", "load_timeout_s"):
+            value = getattr(scale, key)
+            if not (0 < value <= 3600):
+                raise ConfigError(f"scale.{key} must be 0..3600 s, got {value}")
+        if scale.port:
+            problems = ScaleSettings(port=scale.port, baud=scale.baud, protocol=scale.protocol).problems()
+            if problems:
+                raise ConfigError("scale: " + "; ".join(problems))
 
 
 def _one_of(key: str, value, allowed) -> None:

@@ -58,10 +58,12 @@ def status_html(status: LinkStatus, control: str) -> str:
         f"<b>Link</b> {explain('FRI')} {explain(link)}",
         f"<b>Cycles</b> {status.cycles} · deadline misses {status.deadline_misses} · answer {explain('p99')} "
         f"{sig(status.latency_p99_us)} µs",
+        f"<b>Dropped datagrams</b> from another sender {status.foreign_datagrams} · implausible "
+        f"{status.implausible_measurements}",
         f"<b>{explain('F/T')}</b> {html.escape(ft)} · cycles without a reading since start {status.ft_samples_missing}",
     ]
     # A fixed height: the controls below must not move while the numbers change (10 Hz).
-    return ('<div style="font-size:0.85em;line-height:1.5;height:7.5em;overflow:hidden">'
+    return ('<div style="font-size:0.85em;line-height:1.5;height:9em;overflow:hidden">'
             + "<br>".join(lines) + "</div>")
 
 

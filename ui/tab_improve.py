@@ -3,10 +3,13 @@
 Start (or resume) a session from a demonstration, run each stroke after
 confirming its preview (a progress bar while it runs), enter the chips
 weight in the dialog that follows (the stroke's force profile beside the
-field; a value far from the session's median asks to be confirmed), undo
-the last entry, correct one (confirmed with the old and new value), watch
-the session's progress and the weights' history, and show the results
-(Table 3.1 columns) with box plots of the weights per phase.
+field; a value far from the session's median asks to be confirmed; skipped
+when the lab balance gave it), undo the last entry, correct one (confirmed
+with the old and new value), watch the session's progress and the weights'
+history, and show the results (Table 3.1 columns) with box plots of the
+weights per phase. On a real robot the board is registered first (guarded
+contacts, appliance/trials/board_registration.py) and shown in the 3D view;
+a session may then plane the board's typical stroke.
 
 Every browser follows the same session (ui.session_hub): watchers see its
 progress, the running stroke and the chip dialog read-only.
@@ -24,18 +27,33 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import viser.uplot  # noqa: E402
 
-from appliance.api import StrokeRequest  # noqa: E402
+from appliance.api import ChipEntry, StrokeRequest, supports_improvement  # noqa: E402
 from appliance.errors import UserError  # noqa: E402
 from ui.client_context import ClientContext  # noqa: E402
 from ui.format import explain, sig, table_html  # noqa: E402
-from ui.improve_protocol import ChipEntry, supports_improvement  # noqa: E402
 from ui.session_hub import StrokeRun  # noqa: E402
 from ui.tab_demos import BoardChoice  # noqa: E402
 
 MAX_GRAMS = 500.0
+TYPICAL_STROKE = "typical stroke on the registered board"
 FAR_FROM_MEDIAN = 4.0  # an entry more than 4x (or less than 1/4 of) the session's median asks for confirmation
 STROKE_TICK_S = 0.25
 STROKE_OVERHEAD_S = 6.0  # approach and lift around the stroke's own duration, until one stroke was timed
+
+
+def show_board_frame(scene, frame) -> None:
+    """The registered board in the 3D view: its top face as a thin box, and its frame's axes."""
+    from scipy.spatial.transform import Rotation
+
+    T = frame.pose()
+    xyzw = Rotation.from_matrix(T[:3, :3]).as_quat()
+    wxyz = (float(xyzw[3]), float(xyzw[0]), float(xyzw[1]), float(xyzw[2]))
+    centre = frame.origin_m + 0.5 * frame.length_m * frame.along_axis - 0.002 * frame.up_axis
+    scene.add_box("/registered_board", color=(214, 170, 110), dimensions=(frame.length_m, frame.width_m, 0.004),
+                  wxyz=wxyz, position=tuple(map(float, centre)), opacity=0.6)
+    scene.add_frame("/registered_board_frame", axes_length=0.06, axes_radius=0.003, wxyz=wxyz,
+                    position=tuple(map(float, frame.origin_m)))
+
 
 
 def parse_grams(value) -> float:
@@ -126,6 +144,7 @@ def build_improve_tab(ctx: ClientContext, tab) -> None:
             gui.add_markdown("Improvement sessions are not available in this appliance yet.")
         return
     dialog: dict = {"modal": None, "stroke": None}
+    registering = bool(getattr(api, "needs_board_registration", False))
 
     def session():
         if hub.session is None:
@@ -142,6 +161,9 @@ def build_improve_tab(ctx: ClientContext, tab) -> None:
             include_flagged = gui.add_checkbox("Include flagged", False,
                                                hint="list flagged demonstrations too (arm left teach, failed)")
             board = BoardChoice(gui, api.board_presets())
+            if registering:
+                register = ctx.needs_control(gui.add_button("Register board"))
+                registration = gui.add_markdown("_board not registered_")
             start = ctx.needs_control(gui.add_button("Start session"))
             sessions = gui.add_dropdown("Earlier session", ["(none)"])
             resume = ctx.needs_control(gui.add_button("Resume session"))
@@ -172,6 +194,8 @@ def build_improve_tab(ctx: ClientContext, tab) -> None:
     def refresh_lists() -> None:
         shown = [e for e in api.episodes("demonstration") if include_flagged.value or not e.flags]
         demos = [f"{e.episode_id}: {e.name}" + (" (flagged)" if e.flags else "") for e in shown]
+        if registering and getattr(api, "board_frame", None) is not None:
+            demos.append(TYPICAL_STROKE)
         options = demos or ["(none)"]
         if tuple(demo.options) != tuple(options):
             current = demo.value
@@ -230,11 +254,38 @@ def build_improve_tab(ctx: ClientContext, tab) -> None:
         refresh_lists()
 
     def start_session() -> None:
-        if ":" not in demo.value:
+        if demo.value == TYPICAL_STROKE:
+            use(api.start_improvement(None, board.value))
+        elif ":" not in demo.value:
             raise UserError("record a demonstration first")
-        use(api.start_improvement(int(demo.value.split(":")[0]), board.value))
+        else:
+            use(api.start_improvement(int(demo.value.split(":")[0]), board.value))
         api.log_event("session", f"improvement session {hub.session.session_id} started on board {board.value}",
                       who=ctx.who)
+
+    def register_board() -> None:
+        frame = api.register_board(board.value)
+        registration.content = (f"Board registered: top face at z = {1000 * frame.origin_m[2]:.1f} mm, tilt "
+                                f"{frame.tilt_deg:.2f} deg, flat within {1000 * frame.flatness_m:.2f} mm "
+                                f"({len(frame.points_m)} contacts)")
+        show_board_frame(ctx.client.scene, frame)
+        refresh_lists()
+
+    def ask_register() -> None:
+        ctx.arbiter.require(ctx.client_id)
+        modal = gui.add_modal("Register the board")
+        with modal:
+            gui.add_markdown(f"Clamp board **{board.value}**, park the plane over its middle (sole down, toe "
+                             "along the grain), then register: the arm touches the board at four points.")
+            go = gui.add_button("Touch and register", color="green")
+            cancel = gui.add_button("Cancel")
+
+        def run() -> None:
+            modal.close()
+            register_board()
+
+        go.on_click(ctx.controlled(run))
+        cancel.on_click(lambda _event: modal.close())
 
     def resume_session() -> None:
         if ":" not in sessions.value:
@@ -353,6 +404,9 @@ def build_improve_tab(ctx: ClientContext, tab) -> None:
         started = time.monotonic()
         try:
             s.run_next_stroke()
+            told = getattr(s, "last_message", "")  # the lab balance's refusal, a weighing that failed
+            if told:
+                api.log_event("session", f"stroke {number}: {told}", "warning", who=ctx.who)
         finally:
             done.set()
             hub_overhead["s"] = max(0.0, time.monotonic() - started - preview.duration_s)
@@ -395,6 +449,10 @@ def build_improve_tab(ctx: ClientContext, tab) -> None:
         image.image = box_plot_image(s.weights())
 
     start.on_click(ctx.controlled(start_session))
+    if registering:
+        register.on_click(ctx.guard(ask_register))
+        if getattr(api, "board_frame", None) is not None:
+            show_board_frame(ctx.client.scene, api.board_frame)
     resume.on_click(ctx.controlled(resume_session))
     refresh.on_click(ctx.guard(refresh_lists))
     include_flagged.on_update(ctx.guard(refresh_lists))

@@ -1,11 +1,11 @@
 """The event log's link watcher (what the link did on its own, in the operator's words) and the
-progress adapters between the panel and the exporters / the scripted demonstrator."""
+progress adapter of the scripted demonstrator."""
 from dataclasses import dataclass, field, replace
 
 import pytest
 
+from appliance.emulation import DemonstratorProgress
 from appliance.events import EventLog, LinkWatcher, abort_message
-from appliance.service import DemonstratorProgress, ExportProgress
 from drivers.fri.codec import FriState
 from drivers.fri.link import TrajectoryState
 from drivers.types import LinkMode, SafetyFlag
@@ -103,18 +103,6 @@ def test_the_event_log_keeps_the_last_events_in_order():
     assert [e.message for e in log.since(148)] == ["m148", "m149"]
     with pytest.raises(ValueError):
         log.add("mode", "x", level="fatal")
-
-
-def test_export_progress_takes_either_shape_and_hands_on_fraction_and_message():
-    seen = []
-    progress = ExportProgress(lambda f, m: seen.append((f, m)))
-    progress(1, 4, "reading b.mcap")  # recorder/export today: (i, n, message)
-    progress(0.5, "writing")  # appliance.api.Progress: (fraction, message)
-    progress(4, 0, "nothing")
-    assert seen == [(0.25, "reading b.mcap"), (0.5, "writing"), (1.0, "nothing")]
-    ExportProgress(None)(1, 2, "ignored")
-    with pytest.raises(TypeError):
-        progress("only one")
 
 
 def test_demonstrator_progress_rises_through_its_phases_and_never_goes_back():

@@ -99,9 +99,7 @@ def press_drag(page, start_xy, end_xy, steps: int = 3) -> None:
 
     Few steps: with software WebGL each mouse event takes most of a second."""
     page.mouse.move(*start_xy)
-    page.wait_for_timeout(150)
     page.mouse.down()
-    page.wait_for_timeout(150)
     page.mouse.move(*end_xy, steps=steps)
 
 

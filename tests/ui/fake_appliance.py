@@ -18,11 +18,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from appliance.api import (BoardPreset, EpisodeInfo, EstopInfo, Event, LinkStatus, LiveState, MotionPreview,
-                           SessionReport, StrokeRequest)
+from appliance.api import (BoardPreset, ChipEntry, EpisodeInfo, EstopInfo, Event, LinkStatus, LiveState,
+                           MotionPreview, SessionProgress, SessionReport, SessionSummary, StrokeRequest)
 from appliance.errors import UserError
 from appliance.events import EventLog, utc_now
-from ui.improve_protocol import ChipEntry, SessionProgress, SessionSummary
 
 MODEL_PATH = Path(__file__).resolve().parents[2] / "sim" / "models" / "scene_planing.xml"
 Q_HOME = np.array([0.0, -0.5, 0.0, 1.5, 0.0, -0.9, 0.0])  # tool above the board

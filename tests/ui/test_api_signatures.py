@@ -12,10 +12,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from fake_appliance import FakeAppliance, FakeImprovementSession  # noqa: E402
 
-from appliance.api import ApplianceApi  # noqa: E402
+from appliance.api import ApplianceApi, ImprovementApi, ImprovementSession  # noqa: E402
 from appliance.improvement import PanelSession  # noqa: E402
 from appliance.service import Appliance  # noqa: E402
-from ui.improve_protocol import ImprovementApi, ImprovementSession  # noqa: E402
 
 
 def protocol_methods(protocol) -> dict:

@@ -11,7 +11,8 @@ import scenarios  # noqa: E402
 from conftest import ARTIFACTS  # noqa: E402
 from real_appliance import start_appliance  # noqa: E402
 
-from ui.improve_protocol import supports_improvement  # noqa: E402
+from ui.access import TOKEN_FILE  # noqa: E402
+from appliance.api import supports_improvement  # noqa: E402
 
 # The longer scenarios (minutes of browser + emulator time) are `slow`: `make soak`.
 # The default suite runs every user job on the lockstep emulator: test_browser_jobs.py.

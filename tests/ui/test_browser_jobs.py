@@ -88,8 +88,11 @@ def rig(tmp_path_factory, browser_context_factory):
 
 @pytest.fixture
 def app(rig):
+    """The module's appliance, started (the first test starts it) and not e-stopped."""
     a = rig["app"]
-    if a.client is not None and a.link_status().mode == "stopped":
+    if a.client is None:
+        bring_up(a)
+    if a.link_status().mode == "stopped":
         a.reset()
     return a
 
@@ -113,24 +116,21 @@ def test_live_plots_of_a_client_connected_before_the_first_sample_roll_and_show_
     # the first sample, the samples so far are a block that rolls to the left, with a gap (no
     # points, not zeros) growing on its right while no measurement comes.
     control = app.emulator_control()
+    before = red_extent(red_columns(page, "Normal force (N)"))
     control.set_fault("both", loss_pct=100.0)
-    seen = []  # (s since the cut, first and last red column as fractions of the width)
     try:
-        cut = time.monotonic()
-        while time.monotonic() - cut < 8.0:
-            extent = red_extent(red_columns(page, "Normal force (N)"))
-            if extent is not None:
-                seen.append((time.monotonic() - cut, *extent))
-            time.sleep(0.2)
+        def extent():
+            return red_extent(red_columns(page, "Normal force (N)"))
+
+        def rolled_left() -> bool:  # the block's right edge moved left: no points at the right end now
+            now = extent()
+            return now is not None and now[1] < min(0.8, before[1] - 0.15)
+
+        assert wait_until(rolled_left, 60.0), (before, extent())
         shot(page, "plots_rolling_gap")
+        assert extent()[1] - extent()[0] > 0.0  # the samples before the cut are still drawn, not dropped
     finally:
         control.set_fault("both", loss_pct=0.0)
-    seen = np.array(seen)
-    assert len(seen) >= 3, seen
-    # it rolls to the left: 3 s later its right edge is about 0.3 of the width further left
-    moved = [b[2] - a[2] for a in seen for b in seen if b[0] - a[0] > 3.0]
-    assert moved and min(moved) < -0.15, seen
-    assert seen[:, 2].min() < 0.8, seen  # no points at the right end for the seconds without measurements
     assert "the link to the robot is lost" in event_log_text(page)
     wait_text(page, "the link to the robot was lost for", 120_000)
 
@@ -201,14 +201,14 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_
         start_tcp = app.live_state().tcp_pose[:3, 3].copy()
         with screenshot_on_failure(page, ARTIFACTS / "jobs_hand_drag_failed.png"):
             centre = np.asarray(gizmo.position, dtype=float).copy()
+            aimed_at = client.camera.update_timestamp
             pose = aim_camera(client, centre, HAND_OFFSET_M)
-            time.sleep(0.6)
+            assert wait_until(lambda: client.camera.update_timestamp > aimed_at, 60.0), "the camera was not moved"
             press_drag(page, scene_pixels(page, pose, centre + 0.08 * np.eye(3)[0]),
                        scene_pixels(page, pose, centre + 0.12 * np.eye(3)[0]))
             moved = wait_until(lambda: np.linalg.norm(app.live_state().tcp_pose[:3, 3] - start_tcp) > 0.01, 40.0)
             page.mouse.up()
             assert moved, "the arm did not follow the dragged hand"
-        time.sleep(0.5)
         press(page, "Stop recording")
         wait_text(page, "saved episode", 120_000)
         info = app.episode_info(episode_id)
@@ -236,7 +236,8 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_and_left_out_o
         fill_text(page, "Name", "still arm")
         press(page, "Start recording")
         wait_text(page, "recorded while the arm was in hold mode", 120_000)  # told at once, not at the end
-        time.sleep(0.5)
+        recorded_from = app.live_state().t_s
+        assert wait_until(lambda: app.live_state().t_s > recorded_from + 0.3, 60.0)  # 0.3 s of cycles recorded
         press(page, "Stop recording")
         wait_text(page, "FLAGGED", 120_000)
         info = next(e for e in app.episodes("demonstration") if e.name == "still arm")
@@ -492,6 +493,5 @@ def test_stopping_tells_every_browser_and_leaves_no_traceback(rig, caplog):
     wait_text(page, "The appliance stopped at", 120_000)
     shot(page, "stopped")
     rig["app"].stop()
-    time.sleep(0.5)
     tracebacks = [r for r in caplog.records if r.exc_info]
     assert not tracebacks, [r.getMessage() for r in tracebacks]

@@ -39,33 +39,73 @@ def rss_mb(pid: int) -> float:
         text = Path(f"/proc/{pid}/status").read_text()
     except OSError:
         return 0.0
-    return int(re.search(r"VmRSS:\s+(\d+) kB", text).group(1)) / 1024.0
+    found = re.search(r"VmRSS:\s+(\d+) kB", text)
+    return int(found.group(1)) / 1024.0 if found else 0.0
 
 
-def children(pid: int) -> list[int]:
-    out = []
+def _stat_fields(pid: int) -> list[str] | None:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+
+
+def descendants(pid: int) -> list[int]:
+    """Every process below ``pid``, oldest first (by start time)."""
+    parents = {}
     for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            out.append(int(stat.parent.name))
-    return out
+        fields = _stat_fields(int(stat.parent.name))
+        if fields is not None:
+            parents[int(stat.parent.name)] = (int(fields[1]), int(fields[19]))  # ppid, start time (ticks)
+    below, frontier = [], [pid]
+    while frontier:
+        frontier = [p for p, (ppid, _t) in parents.items() if ppid in frontier]
+        below += frontier
+    return sorted(below, key=lambda p: parents[p][1])
+
+
+def role(pid: int, order: int) -> str:
+    """A short name for a process of the appliance: multiprocessing's spawned children all run
+    spawn_main, so they are named by start order (Appliance.start starts the emulator, then the link)."""
+    try:
+        cmdline = Path(f"/proc/{pid}/cmdline").read_text().replace("\0", " ")
+    except OSError:
+        return f"pid {pid}"
+    if "resource_tracker" in cmdline:
+        return "resource tracker"
+    if "spawn_main" in cmdline:
+        return {0: "emulator", 1: "fri-link"}.get(order, f"child {order}")
+    return cmdline.split()[0].rsplit("/", 1)[-1] if cmdline.strip() else f"pid {pid}"
 
 
 class MemoryLog(threading.Thread):
+    """Resident memory of the appliance process and each of its descendants every SAMPLE_S."""
+
     def __init__(self, pid: int):
         super().__init__(daemon=True, name="soak-memory")
         self.pid = pid
-        self.samples: list[tuple[float, float, float]] = []  # (s since start, main MiB, children MiB)
+        self.samples: list[tuple[float, float, float]] = []  # (s since start, main MiB, all descendants MiB)
+        self.per_process: dict[str, list[tuple[float, float]]] = {}  # role -> (s since start, MiB)
         self.stop = threading.Event()
         self.t0 = time.monotonic()
 
+    def sample(self) -> None:
+        now = time.monotonic() - self.t0
+        main = rss_mb(self.pid)
+        self.per_process.setdefault("appliance serve", []).append((now, main))
+        kids, spawned = 0.0, 0
+        for pid in descendants(self.pid):
+            name = role(pid, spawned)
+            spawned += name in ("emulator", "fri-link") or name.startswith("child ")
+            mb = rss_mb(pid)
+            kids += mb
+            self.per_process.setdefault(f"{name} ({pid})", []).append((now, mb))
+        self.samples.append((now, main, kids))
+
     def run(self) -> None:
+        self.sample()
         while not self.stop.wait(SAMPLE_S):
-            kids = sum(rss_mb(c) for c in children(self.pid))
-            self.samples.append((time.monotonic() - self.t0, rss_mb(self.pid), kids))
+            self.sample()
 
 
 def close_toasts(page) -> None:
@@ -107,6 +147,7 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
     try:
         assert wait_until(lambda: "robot holding" in log.read_text() or proc.poll() is not None, 120.0), log.read_text()
         url = re.search(r"panel at (http://\S+/)", log.read_text()).group(1)
+        memory.start()
         owner = open_panel(browser_context_factory, url)
         watcher = open_panel(browser_context_factory, url)
         take_control(owner)
@@ -116,7 +157,6 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
         press(owner, "Run scripted demonstrator")
         confirm_motion(owner)
         wait_text(owner, "saved episode", 180_000)
-        memory.start()
         deadline = time.monotonic() + 60.0 * SOAK_MINUTES
         rng = random.Random(0)
         open_tab(owner, "Improve")
@@ -163,6 +203,10 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
     print(f"SOAK appliance_rss_mb first {main[0]:.1f} max {main.max():.1f} last {main[-1]:.1f} "
           f"second_half_slope {slope_mb_per_min:.3f} MB/min")
     print(f"SOAK children_rss_mb first {kids[0]:.1f} max {kids.max():.1f} last {kids[-1]:.1f}")
+    for name, series in memory.per_process.items():
+        mb = [m for _t, m in series]
+        print(f"SOAK process {name.replace(' ', '_')} rss_mb start {mb[0]:.1f} end {mb[-1]:.1f} max {max(mb):.1f} "
+              f"samples {len(mb)}")
     print("SOAK rss_per_minute_mb " + " ".join(f"{m:.0f}:{r:.0f}" for m, r in zip(minutes[::4], main[::4])))
     (ARTIFACTS / "soak_memory.csv").write_text(
         "t_s,appliance_rss_mb,children_rss_mb\n" + "\n".join(f"{t:.0f},{a:.1f},{c:.1f}" for t, a, c in samples))
