@@ -36,6 +36,11 @@ log = logging.getLogger(__name__)
 FORCE_ARROW_M_PER_N = 0.01  # 10 N draws a 0.1 m arrow
 MIN_ARROW_N = 0.5
 ARROW_DEADBAND_N = 0.3  # redraw the arrow when the force changed by more (N)
+# Redraw the arm when a joint moved by more (rad; 0.1 mm at 1 m reach) and the TCP frame when it
+# moved by more (m, or quaternion components): a holding arm's jitter alone would redraw the 3D
+# view of every browser at the scene rate, a core's worth in a software-rendered one.
+ARM_DEADBAND_RAD = 1e-4
+TCP_DEADBAND = 1e-4
 ARROW_DEADBAND_M = 0.001  # or the TCP moved by more (m)
 EVENTS_SHOWN = 100
 BANNER_STYLE = "padding:8px 10px;border-radius:4px;color:white;font-weight:500;line-height:1.35"
@@ -167,6 +172,8 @@ class LiveView:
         self.force = ForceArrow(scene, "/force", FORCE_ARROW_M_PER_N)
         self._arrow_force = np.zeros(3)
         self._arrow_origin = np.zeros(3)
+        self._drawn_q: np.ndarray | None = None
+        self._drawn_tcp = np.full(7, np.inf)  # position (m) and wxyz last drawn
         scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.1, position=(0.0, 0.0, -0.0005))
 
         self.banner = gui.add_html("", order=-1.0, visible=False)
@@ -201,13 +208,21 @@ class LiveView:
         self.window_s = window_s
 
     def update_scene(self, s: LiveState) -> None:
-        if not self.replaying:
-            self.arm.update(s.q_rad)
+        if self.replaying:
+            self._drawn_q = None  # the replay moves the drawing: redraw the live arm when it ends
+        else:
+            q = np.asarray(s.q_rad, dtype=float)
+            if self._drawn_q is None or np.max(np.abs(q - self._drawn_q)) > ARM_DEADBAND_RAD:
+                self.arm.update(q)
+                self._drawn_q = q.copy()
         pose = np.asarray(s.tcp_pose)
         wxyz = np.empty(4)
         mujoco.mju_mat2Quat(wxyz, np.ascontiguousarray(pose[:3, :3]).ravel())
-        self.tcp.position = pose[:3, 3]
-        self.tcp.wxyz = wxyz
+        tcp = np.concatenate([pose[:3, 3], wxyz])
+        if np.max(np.abs(tcp - self._drawn_tcp)) > TCP_DEADBAND:
+            self.tcp.position = pose[:3, 3]
+            self.tcp.wxyz = wxyz
+            self._drawn_tcp = tcp
         f = np.asarray(s.wrench_base[:3], dtype=float)
         if s.wrench_valid and np.linalg.norm(f) >= MIN_ARROW_N:
             # Sensor noise alone would redraw the scene every update (costly in

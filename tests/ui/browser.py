@@ -6,12 +6,12 @@ import time
 LOAD_TIMEOUT_MS = 120_000  # a page on a loaded shared 2-core machine answers in tens of seconds
 
 
-def open_panel(context, url: str):
+def open_panel(context, url: str, timeout_ms: int = LOAD_TIMEOUT_MS):
     """A new page (a new Viser client) with the panel loaded."""
     page = context.new_page()
     page.set_default_timeout(LOAD_TIMEOUT_MS)
-    page.goto(url)
-    page.get_by_text("Connecting...").wait_for(state="hidden", timeout=LOAD_TIMEOUT_MS)
+    page.goto(url, timeout=timeout_ms)
+    page.get_by_text("Connecting...").wait_for(state="hidden", timeout=timeout_ms)
     return page
 
 
@@ -64,8 +64,8 @@ def field(page, label: str):
 
 
 def sign_in(page, token: str) -> None:
-    field(page, "Access token").fill(token)
-    button(page, "Sign in").click()
+    type_into(field(page, "Access token"), token)
+    click(button(page, "Sign in"))
 
 
 def take_control(page) -> None:

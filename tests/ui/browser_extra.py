@@ -1,4 +1,4 @@
-"""More Playwright helpers: Mantine dropdowns and checkboxes, Viser file
+"""More Playwright helpers: Mantine checkboxes, Viser file
 downloads, and aiming the 3D camera from the server so a test can put the
 mouse on a scene object (pinhole projection of world points to page pixels)."""
 from __future__ import annotations
@@ -8,14 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from browser import LOAD_TIMEOUT_MS, button, wait_until
-
-
-def choose(page, label: str, option: str) -> None:
-    """Pick ``option`` in the Viser dropdown (a Mantine Select) labelled ``label``."""
-    row = page.locator("div.mantine-Flex-root").filter(has=page.locator("label").get_by_text(label, exact=True))
-    row.locator("input:not([type=hidden])").last.click()
-    page.get_by_role("option", name=option, exact=True).click()
+from browser import LOAD_TIMEOUT_MS, button, click, wait_until
 
 
 def checkbox(page, label: str):
@@ -27,7 +20,7 @@ def checkbox(page, label: str):
 def download_via(page, button_name: str, timeout_ms: int = 120_000):
     """Click a panel button that sends a file (saved at once); the Playwright Download."""
     with page.expect_download(timeout=timeout_ms) as info:
-        button(page, button_name).click()
+        click(button(page, button_name), timeout_ms)  # through the DOM (browser.click)
     return info.value
 
 

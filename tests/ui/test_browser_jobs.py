@@ -1,7 +1,9 @@
 """Every user job from the panel, in real headless Chromium, against the REAL appliance
 (appliance.service.Appliance on the lockstep emulator: real FRI datagrams, real CAN frames over
-socketcand, the real store and recorder). One appliance and one panel for the module; the tests
-run in file order and build on each other (a demonstration, then a session on it, ...).
+socketcand, the real store and recorder). One appliance, one panel and two pages for the module
+(the browser in control, and a watcher from the session on): a page's first load waits for the
+software renderer the other page's draws share, a minute or more on a loaded 2-core machine. The
+tests run in file order and build on each other (a demonstration, then a session on it, ...).
 Screenshots go to test-artifacts/ui/jobs_*.png.
 """
 import csv
@@ -65,18 +67,23 @@ def shot(page, name: str) -> None:
     page.screenshot(path=str(ARTIFACTS / f"jobs_{name}.png"))
 
 
+PAGE_LOAD_MS = 600_000
+
+
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory, browser_context_factory):
-    """The module's appliance and panel. The panel is up, and a browser connected to it, BEFORE the
-    appliance starts: the first test checks that client's live plots once samples come."""
+    """The module's appliance, panel and pages. The panel is up, and the controlling browser
+    connected to it, BEFORE the appliance starts: the first test checks that client's live plots
+    once samples come."""
     data_dir = tmp_path_factory.mktemp("appliance")
     app = Appliance(appliance_config(), data_dir, lockstep=True)
     # 15 Hz scene updates (the panel's default is 30): less for the software-rendered 3D views of
     # several browsers on a shared 2-core machine to draw.
     panel = Panel(app, port=0, data_dir=data_dir, print_fn=lambda *_a: None, scene_hz=15.0).start()
-    early = open_panel(browser_context_factory, panel.url)
-    wait_text(early, "NO DATA", 120_000)
-    rig = {"app": app, "panel": panel, "early": early, "context": browser_context_factory, "data_dir": data_dir}
+    owner = open_panel(browser_context_factory, panel.url, PAGE_LOAD_MS)
+    wait_text(owner, "NO DATA", PAGE_LOAD_MS)
+    rig = {"app": app, "panel": panel, "owner": owner, "watcher": None, "context": browser_context_factory,
+           "data_dir": data_dir}
     try:
         yield rig
     finally:
@@ -97,18 +104,36 @@ def app(rig):
     return a
 
 
-def open_owner(rig):
-    """A new browser that takes control (the panel keeps one controller at a time)."""
-    page = open_panel(rig["context"], rig["panel"].url)
-    take_control(page)
+def has_control(page) -> bool:
+    return button(page, "Release control").count() > 0 and button(page, "Release control").first.is_visible()
+
+
+def owner_page(rig):
+    """The module's controlling browser, in control (the panel keeps one controller at a time)."""
+    page = rig["owner"]
+    if not has_control(page):
+        watcher = rig["watcher"]
+        if watcher is not None and has_control(watcher):
+            press(watcher, "Release control")
+            wait_for_button(watcher, "Take control")
+        wait_for_button(page, "Take control", PAGE_LOAD_MS)
+        take_control(page)
     return page
+
+
+def watcher_page(rig):
+    """The module's second browser (opened once, without control)."""
+    if rig["watcher"] is None:
+        rig["watcher"] = open_panel(rig["context"], rig["panel"].url, PAGE_LOAD_MS)
+        wait_for_button(rig["watcher"], "Request control", PAGE_LOAD_MS)
+    return rig["watcher"]
 
 
 # --- live views -----------------------------------------------------------------------------
 
 
 def test_live_plots_of_a_client_connected_before_the_first_sample_roll_and_show_gaps(rig):
-    page, app = rig["early"], rig["app"]
+    page, app = rig["owner"], rig["app"]
     assert red_extent(red_columns(page, "Normal force (N)")) is None  # no sample yet: nothing drawn
     bring_up(app)
     assert wait_until(lambda: red_extent(red_columns(page, "Normal force (N)")) is not None, 60.0), "nothing drawn"
@@ -146,41 +171,39 @@ def test_live_plots_of_a_client_connected_before_the_first_sample_roll_and_show_
 
 
 def test_scripted_demonstration_is_recorded_under_its_name_replayed_as_a_replay(rig, app):
-    page = open_owner(rig)
-    try:
-        open_tab(page, "Demonstrations")
-        fill_text(page, "Name", "first pass")
-        choose(page, "Board", "B")
-        press(page, "Run scripted demonstrator")
-        wait_text(page, "trajectory length", 120_000)
-        preview = page.locator(".mantine-Modal-body").first.inner_text()
-        assert "not known" not in preview and "board B" in preview and " s" in preview, preview
-        confirm_motion(page)
-        wait_text(page, "scripted demonstrator:", 120_000)  # its progress, phase by phase
-        wait_text(page, "saved episode", 120_000)
-        new = [e for e in app.episodes("demonstration") if e.name == "first pass"]
-        assert len(new) == 1 and new[0].board == "B" and not new[0].flags, new
-        assert new[0].duration_s > 0.5 and new[0].peak_force_n > 1.0
-        page.get_by_role("cell", name="first pass", exact=True).first.wait_for(timeout=120_000)
-        shot(page, "demonstration_saved")
+    page = owner_page(rig)
+    open_tab(page, "Demonstrations")
+    fill_text(page, "Name", "first pass")
+    choose(page, "Board", "B")
+    press(page, "Run scripted demonstrator")
+    wait_text(page, "trajectory length", 120_000)
+    preview = page.locator(".mantine-Modal-body").first.inner_text()
+    assert "not known" not in preview and "board B" in preview and " s" in preview, preview
+    confirm_motion(page)
+    wait_text(page, "scripted demonstrator:", 120_000)  # its progress, phase by phase
+    wait_text(page, "saved episode", 120_000)
+    new = [e for e in app.episodes("demonstration") if e.name == "first pass"]
+    assert len(new) == 1 and new[0].board == "B" and not new[0].flags, new
+    assert new[0].duration_s > 0.5 and new[0].peak_force_n > 1.0
+    page.get_by_role("cell", name="first pass", exact=True).first.wait_for(timeout=120_000)
+    shot(page, "demonstration_saved")
 
-        press(page, "Replay in 3D")
-        wait_text(page, f"REPLAY of episode {new[0].episode_id}", 120_000)  # labelled as a replay while it runs
-        press(page, "Stop replay")
-        assert wait_until(lambda: page.get_by_text("REPLAY of episode").count() == 0, 60.0)  # live again
-        press(page, "Replay in 3D")
-        wait_text(page, f"REPLAY of episode {new[0].episode_id}", 120_000)
-        shot(page, "replay")
-        assert "saved episode" in event_log_text(page)
-    finally:
-        page.close()
+    press(page, "Replay in 3D")
+    wait_text(page, f"REPLAY of episode {new[0].episode_id}", 120_000)  # labelled as a replay while it runs
+    press(page, "Stop replay")
+    assert wait_until(lambda: page.get_by_text("REPLAY of episode").count() == 0, 60.0)  # live again
+    press(page, "Replay in 3D")
+    wait_text(page, f"REPLAY of episode {new[0].episode_id}", 120_000)
+    shot(page, "replay")
+    assert "saved episode" in event_log_text(page)
+    press(page, "Stop replay")
 
 
 HAND_OFFSET_M = (0.0, -0.6, 0.2)
 
 
 def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_deleted(rig, app):
-    page = open_owner(rig)
+    page = owner_page(rig)
     panel = rig["panel"]
     try:
         open_tab(page, "Robot")
@@ -225,12 +248,11 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_
         assert wait_until(lambda: page.get_by_role("cell", name=info.name, exact=True).count() == 0, 60.0)
         assert f"deleted episode {info.episode_id}" in event_log_text(page)
     finally:
-        page.close()
         app.set_mode("hold")
 
 
 def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_and_left_out_of_defaults(rig, app):
-    page = open_owner(rig)
+    page = owner_page(rig)
     try:
         open_tab(page, "Demonstrations")
         fill_text(page, "Name", "still arm")
@@ -264,7 +286,6 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_and_left_out_o
         assert page.get_by_text("scripted demonstrator running").count() == 0
         shot(page, "failed_demonstration")
     finally:
-        page.close()
         if app.link_status().mode == "stopped":
             app.reset()
 
@@ -274,105 +295,100 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_and_left_out_o
 
 def test_three_strokes_with_the_chip_dialog_a_watcher_an_estop_and_a_handover(rig, app):
     demo = next(e for e in app.episodes("demonstration") if e.name == "first pass")
-    owner = open_owner(rig)
-    watcher = open_panel(rig["context"], rig["panel"].url)
-    try:
-        wait_for_button(watcher, "Request control")
-        open_tab(owner, "Improve")
-        open_tab(watcher, "Improve")
-        choose(owner, "Demonstration", f"{demo.episode_id}: first pass")
-        choose(owner, "Board", "B")
-        press(owner, "Start session")
-        wait_text(owner, "0 of 70 strokes weighed", 120_000)
-        wait_text(watcher, "0 of 70 strokes weighed", 120_000)  # the watcher follows the session
-        session_id = app.improvement_sessions()[0].session_id
-        assert disabled(watcher, "Run next stroke") and disabled(watcher, "Teach")
+    owner = owner_page(rig)
+    watcher = watcher_page(rig)
+    open_tab(owner, "Improve")
+    open_tab(watcher, "Improve")
+    choose(owner, "Demonstration", f"{demo.episode_id}: first pass")
+    choose(owner, "Board", "B")
+    press(owner, "Start session")
+    wait_text(owner, "0 of 70 strokes weighed", 120_000)
+    wait_text(watcher, "0 of 70 strokes weighed", 120_000)  # the watcher follows the session
+    session_id = app.improvement_sessions()[0].session_id
+    assert disabled(watcher, "Run next stroke") and disabled(watcher, "Teach")
 
-        def run_stroke(number: int) -> None:
-            press(owner, "Run next stroke")
-            confirm_motion(owner)
-            wait_text(watcher, f"stroke {number} running", 120_000)  # progress of the running stroke
-            wait_text(owner, f"Chips weight of stroke {number}", 120_000)
+    def run_stroke(number: int) -> None:
+        press(owner, "Run next stroke")
+        confirm_motion(owner)
+        wait_text(watcher, f"stroke {number} running", 120_000)  # progress of the running stroke
+        wait_text(owner, f"Chips weight of stroke {number}", 120_000)
 
-        run_stroke(1)
-        wait_text(watcher, "Chips weight of stroke 1", 120_000)
-        assert field(watcher, "Chips (g)").is_disabled()  # read-only for the watcher
-        assert watcher.get_by_role("button", name="Save weight").count() == 0
-        assert field(owner, "Chips (g)").input_value() == ""  # starts empty, not 0
-        owner.get_by_text("measured normal force (N)").first.wait_for(timeout=120_000)  # the stroke's profile
-        shot(owner, "chip_dialog")
-        shot(watcher, "chip_dialog_watcher")
-        press(owner, "Save weight")
-        wait_text(owner, "the field is empty", 120_000)
-        fill_text(owner, "Chips (g)", "1.3")
-        press(owner, "Save weight")
-        wait_text(owner, "1 of 70 strokes weighed", 120_000)
-        wait_text(watcher, "1 of 70 strokes weighed", 120_000)
+    run_stroke(1)
+    wait_text(watcher, "Chips weight of stroke 1", 120_000)
+    assert field(watcher, "Chips (g)").is_disabled()  # read-only for the watcher
+    assert watcher.get_by_role("button", name="Save weight").count() == 0
+    assert field(owner, "Chips (g)").input_value() == ""  # starts empty, not 0
+    owner.get_by_text("measured normal force (N)").first.wait_for(timeout=120_000)  # the stroke's profile
+    shot(owner, "chip_dialog")
+    shot(watcher, "chip_dialog_watcher")
+    press(owner, "Save weight")
+    wait_text(owner, "the field is empty", 120_000)
+    fill_text(owner, "Chips (g)", "1.3")
+    press(owner, "Save weight")
+    wait_text(owner, "1 of 70 strokes weighed", 120_000)
+    wait_text(watcher, "1 of 70 strokes weighed", 120_000)
 
-        run_stroke(2)
-        fill_text(owner, "Chips (g)", "14.5")
-        press(owner, "Save weight")
-        wait_text(owner, "14.5 g is 11x the median", 120_000)  # asks before saving a doubtful value
-        press(owner, "Change the value")
-        fill_text(owner, "Chips (g)", "1.2")
-        press(owner, "Save weight")
-        wait_text(owner, "2 of 70 strokes weighed", 120_000)
+    run_stroke(2)
+    fill_text(owner, "Chips (g)", "14.5")
+    press(owner, "Save weight")
+    wait_text(owner, "14.5 g is 11x the median", 120_000)  # asks before saving a doubtful value
+    press(owner, "Change the value")
+    fill_text(owner, "Chips (g)", "1.2")
+    press(owner, "Save weight")
+    wait_text(owner, "2 of 70 strokes weighed", 120_000)
 
-        press(owner, "Undo last entry")
-        wait_text(owner, "Enter stroke 2's weight again", 120_000)
-        fill_text(owner, "Chips (g)", "1.25")
-        press(owner, "Save weight")
-        wait_text(owner, "stroke 2 corrected: 1.20 g -> 1.25 g", 120_000)  # confirmed with old and new
+    press(owner, "Undo last entry")
+    wait_text(owner, "Enter stroke 2's weight again", 120_000)
+    fill_text(owner, "Chips (g)", "1.25")
+    press(owner, "Save weight")
+    wait_text(owner, "stroke 2 corrected: 1.20 g -> 1.25 g", 120_000)  # confirmed with old and new
 
-        run_stroke(3)
-        fill_text(owner, "Chips (g)", "1.4")
-        press(owner, "Save weight")
-        wait_text(owner, "3 of 70 strokes weighed", 120_000)
-        click(owner.get_by_text("Correct an entry"))
-        fill_text(owner, "Corrected chips (g)", "1.35")
-        fill_text(owner, "Reason", "re-weighed")
-        press(owner, "Save correction")
-        wait_text(owner, "stroke 1 corrected: 1.30 g -> 1.35 g (re-weighed)", 120_000)
-        stored = [(w.stroke_index, w.grams) for w in app.resume_improvement(session_id).weights()]
-        assert stored == [(0, 1.35), (1, 1.25), (2, 1.4)], stored
-        wait_text(watcher, "3 of 70 strokes weighed", 120_000)
-        shot(owner, "after_three_strokes")
+    run_stroke(3)
+    fill_text(owner, "Chips (g)", "1.4")
+    press(owner, "Save weight")
+    wait_text(owner, "3 of 70 strokes weighed", 120_000)
+    click(owner.get_by_text("Correct an entry"))
+    fill_text(owner, "Corrected chips (g)", "1.35")
+    fill_text(owner, "Reason", "re-weighed")
+    press(owner, "Save correction")
+    wait_text(owner, "stroke 1 corrected: 1.30 g -> 1.35 g (re-weighed)", 120_000)
+    stored = [(w.stroke_index, w.grams) for w in app.resume_improvement(session_id).weights()]
+    assert stored == [(0, 1.35), (1, 1.25), (2, 1.4)], stored
+    wait_text(watcher, "3 of 70 strokes weighed", 120_000)
+    shot(owner, "after_three_strokes")
 
-        # The watcher latches the e-stop: the controlling browser is told who, why and when,
-        # and every motion button is disabled until it resets.
-        press(watcher, "STOP")
-        wait_text(owner, "E-STOP latched at", 120_000)
-        banner = owner.get_by_text("E-STOP latched at").first.inner_text()
-        assert "by browser" in banner and "the STOP button" in banner, banner
-        assert wait_until(lambda: disabled(owner, "Run next stroke"), 60.0)
-        open_tab(owner, "Robot")
-        for name in MOTION_BUTTONS:
-            assert disabled(owner, name), name
-        assert not disabled(owner, "Reset e-stop")
-        shot(owner, "estop_banner")
-        assert "E-STOP" in event_log_text(watcher)
-        press(owner, "Reset e-stop")
-        assert wait_until(lambda: owner.get_by_text("E-STOP latched at").count() == 0, 60.0)
-        assert wait_enabled(owner, "Teach", timeout_s=60.0)
-        assert app.link_status().mode == "hold"
+    # The watcher latches the e-stop: the controlling browser is told who, why and when,
+    # and every motion button is disabled until it resets.
+    press(watcher, "STOP")
+    wait_text(owner, "E-STOP latched at", 120_000)
+    banner = owner.get_by_text("E-STOP latched at").first.inner_text()
+    assert "by browser" in banner and "the STOP button" in banner, banner
+    assert wait_until(lambda: disabled(owner, "Run next stroke"), 60.0)
+    open_tab(owner, "Robot")
+    for name in MOTION_BUTTONS:
+        assert disabled(owner, name), name
+    assert not disabled(owner, "Reset e-stop")
+    shot(owner, "estop_banner")
+    assert "E-STOP" in event_log_text(watcher)
+    press(owner, "Reset e-stop")
+    assert wait_until(lambda: owner.get_by_text("E-STOP latched at").count() == 0, 60.0)
+    assert wait_enabled(owner, "Teach", timeout_s=60.0)
+    assert app.link_status().mode == "hold"
 
-        # The watcher asks for control; the controlling browser grants it.
-        press(watcher, "Request control")
-        wait_text(owner, "asks for control", 120_000)
-        press(owner, "Grant control")
-        wait_for_button(watcher, "Release control", 120_000)
-        wait_for_button(owner, "Request control", 120_000)
-        open_tab(watcher, "Improve")
-        assert wait_enabled(watcher, "Run next stroke", timeout_s=60.0)
-        click(watcher.get_by_text("Results"))
-        press(watcher, "Show results")
-        wait_text(watcher, "mean chips (g)", 120_000)
-        results = watcher.locator("table").filter(has_text="mean chips (g)").first.inner_text()
-        assert "1.33" in results and "None" not in results, results  # mean of 1.35, 1.25, 1.4 to 3 digits
-        shot(watcher, "results")
-    finally:
-        owner.close()
-        watcher.close()
+    # The watcher asks for control; the controlling browser grants it.
+    press(watcher, "Request control")
+    wait_text(owner, "asks for control", 120_000)
+    press(owner, "Grant control")
+    wait_for_button(watcher, "Release control", 120_000)
+    wait_for_button(owner, "Request control", 120_000)
+    open_tab(watcher, "Improve")
+    assert wait_enabled(watcher, "Run next stroke", timeout_s=60.0)
+    click(watcher.get_by_text("Results"))
+    press(watcher, "Show results")
+    wait_text(watcher, "mean chips (g)", 120_000)
+    results = watcher.locator("table").filter(has_text="mean chips (g)").first.inner_text()
+    assert "1.33" in results and "None" not in results, results  # mean of 1.35, 1.25, 1.4 to 3 digits
+    shot(watcher, "results")
 
 
 # --- datasets ---------------------------------------------------------------------------------
@@ -389,69 +405,63 @@ def test_export_in_each_format_downloads_a_dataset_that_loads(rig, app, tmp_path
     demo = next(e for e in app.episodes("demonstration") if e.name == "first pass")
     items, fps = load_for_export([Path(demo.path)], None)
     expected = items[0].episode
-    page = open_owner(rig)
-    try:
-        open_tab(page, "Datasets")
-        mine = f"{demo.episode_id}: first pass"
-        wait_text(page, mine, 120_000)
-        # the session's strokes are listed too (the checklist followed the store): choose the demonstration only
-        rollouts = page.locator("label").filter(has_text=" · rollout").all_inner_texts()
-        assert len(rollouts) == 3, rollouts
-        for label in rollouts:
-            click(page.get_by_text(label, exact=True))
-            assert wait_until(lambda label=label: not checkbox(page, label).is_checked(), 60.0), label
-        assert checkbox(page, mine).is_checked()
-        frames = {}
-        for fmt in ("lerobot", "hdf5", "csv"):
-            choose(page, "Format", fmt)
-            press(page, "Export")
-            wait_text(page, f"exported 1 episode(s) to", 120_000)
-            page.get_by_text(f"/exports/{fmt}-").first.wait_for(timeout=120_000)
-            download = download_via(page, "Download export")
-            root = _unzip(download, tmp_path / fmt)
-            if fmt == "csv":
-                (table,) = root.glob("episode-*.csv")
-                rows = list(csv.DictReader(io.StringIO(table.read_text())))
-                np.testing.assert_allclose([float(r["ft_base_fz_n"]) for r in rows], expected.wrench_ft_base[:, 2],
-                                           atol=1e-6)
-                frames[fmt] = len(rows)
-            elif fmt == "hdf5":
-                with h5py.File(root / "data.hdf5") as f:
-                    (demo_group,) = [f["data"][k] for k in f["data"]]
-                    frames[fmt] = len(demo_group["actions"])
-            else:
-                table = pq.read_table(root / "data" / "chunk-000" / "file-000.parquet")
-                frames[fmt] = table.num_rows
-            wait_text(page, f"exported 1 episode(s) as {fmt}", 120_000)  # in the event log
-        shot(page, "export")
-        assert frames == {fmt: len(expected) for fmt in frames}, (frames, len(expected), fps)
-    finally:
-        page.close()
+    page = owner_page(rig)
+    open_tab(page, "Datasets")
+    mine = f"{demo.episode_id}: first pass"
+    wait_text(page, mine, 120_000)
+    # the session's strokes are listed too (the checklist followed the store): choose the demonstration only
+    rollouts = page.locator("label").filter(has_text=" · rollout").all_inner_texts()
+    assert len(rollouts) == 3, rollouts
+    for label in rollouts:
+        click(page.get_by_text(label, exact=True))
+        assert wait_until(lambda label=label: not checkbox(page, label).is_checked(), 60.0), label
+    assert checkbox(page, mine).is_checked()
+    frames = {}
+    for fmt in ("lerobot", "hdf5", "csv"):
+        choose(page, "Format", fmt)
+        press(page, "Export")
+        wait_text(page, f"exported 1 episode(s) to", 120_000)
+        page.get_by_text(f"/exports/{fmt}-").first.wait_for(timeout=120_000)
+        download = download_via(page, "Download export")
+        root = _unzip(download, tmp_path / fmt)
+        if fmt == "csv":
+            (table,) = root.glob("episode-*.csv")
+            rows = list(csv.DictReader(io.StringIO(table.read_text())))
+            np.testing.assert_allclose([float(r["ft_base_fz_n"]) for r in rows], expected.wrench_ft_base[:, 2],
+                                       atol=1e-6)
+            frames[fmt] = len(rows)
+        elif fmt == "hdf5":
+            with h5py.File(root / "data.hdf5") as f:
+                (demo_group,) = [f["data"][k] for k in f["data"]]
+                frames[fmt] = len(demo_group["actions"])
+        else:
+            table = pq.read_table(root / "data" / "chunk-000" / "file-000.parquet")
+            frames[fmt] = table.num_rows
+        wait_text(page, f"exported 1 episode(s) as {fmt}", 120_000)  # in the event log
+    shot(page, "export")
+    assert frames == {fmt: len(expected) for fmt in frames}, (frames, len(expected), fps)
 
 
 # --- calibration ------------------------------------------------------------------------------
 
 
 def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_table(rig, app):
-    page = open_owner(rig)
-    try:
-        open_tab(page, "Robot")
-        press(page, "Guided calibration")
-        wait_text(page, "tilt the tool through", 120_000)
-        preview = page.locator(".mantine-Modal-body").first.inner_text()
-        assert "not known" not in preview and "0.300 m" in preview, preview
-        confirm_motion(page)
-        wait_text(page, "calibrating (", 120_000)
-        wait_text(page, "Calibration result", 120_000)
-        table = page.locator("table").filter(has_text="tool mass (kg)").first.inner_text()
-        assert "None" not in table and "condition number" in table
-        mass = table.split("tool mass (kg)")[1].split()[0]
-        assert len(mass.replace(".", "").lstrip("0")) <= 3, mass  # 3 significant digits
-        files = list((rig["data_dir"] / "calibration").glob("*.json"))
-        assert len(files) == 1 and files[0].name in table
-        shot(page, "calibration")
-    finally:
-        page.close()
+    page = owner_page(rig)
+    open_tab(page, "Robot")
+    press(page, "Guided calibration")
+    wait_text(page, "tilt the tool through", 120_000)
+    preview = page.locator(".mantine-Modal-body").first.inner_text()
+    assert "not known" not in preview and "0.300 m" in preview, preview
+    confirm_motion(page)
+    wait_text(page, "calibrating (", 120_000)
+    wait_text(page, "Calibration result", 120_000)
+    table = page.locator("table").filter(has_text="tool mass (kg)").first.inner_text()
+    assert "None" not in table and "condition number" in table
+    mass = table.split("tool mass (kg)")[1].split()[0]
+    assert len(mass.replace(".", "").lstrip("0")) <= 3, mass  # 3 significant digits
+    files = list((rig["data_dir"] / "calibration").glob("*.json"))
+    assert len(files) == 1 and files[0].name in table
+    shot(page, "calibration")
 
 
 # --- access and shutdown ----------------------------------------------------------------------
@@ -459,23 +469,24 @@ def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_tab
 
 def test_login_with_token_and_refusal_without(rig, app, tmp_path):
     panel = Panel(app, port=0, data_dir=tmp_path, require_token=True, print_fn=lambda *_a: None).start()
+    page = watcher_page(rig)  # the watcher goes to the token-guarded panel and back (no third page)
     try:
-        page = open_panel(rig["context"], panel.url)
-        wait_for_button(page, "Sign in")
+        page.goto(panel.url, timeout=PAGE_LOAD_MS)
+        wait_for_button(page, "Sign in", PAGE_LOAD_MS)
         assert button(page, "STOP").count() == 0
         sign_in(page, "not-the-token")
         wait_text(page, "Wrong token.", 120_000)
         assert button(page, "STOP").count() == 0 and button(page, "Take control").count() == 0
         sign_in(page, (tmp_path / TOKEN_FILE).read_text().strip())
-        wait_for_button(page, "STOP")
-        page.close()
+        wait_for_button(page, "STOP", PAGE_LOAD_MS)
     finally:
+        page.goto(rig["panel"].url, timeout=PAGE_LOAD_MS)
         panel.stop()
 
 
 def test_closing_the_controlling_browser_in_teach_mode_holds_the_robot(rig, app):
     panel = rig["panel"]
-    page = open_owner(rig)
+    page = owner_page(rig)
     held = panel.held_on_disconnect
     open_tab(page, "Robot")
     press(page, "Teach")
@@ -487,8 +498,8 @@ def test_closing_the_controlling_browser_in_teach_mode_holds_the_robot(rig, app)
 
 
 def test_stopping_tells_every_browser_and_leaves_no_traceback(rig, caplog):
-    page = open_panel(rig["context"], rig["panel"].url)
-    wait_for_button(page, "Take control")
+    page = watcher_page(rig)
+    wait_for_button(page, "Take control", PAGE_LOAD_MS)
     rig["panel"].stop()
     wait_text(page, "The appliance stopped at", 120_000)
     shot(page, "stopped")

@@ -19,6 +19,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
+import browser  # noqa: E402
 from browser import click, confirm_motion, open_panel, open_tab, take_control, wait_for_button, wait_until  # noqa: E402
 from browser_extra import checkbox  # noqa: E402
 from conftest import ARTIFACTS  # noqa: E402
@@ -30,6 +31,7 @@ SOAK_MINUTES = float(os.environ.get("SOAK_MINUTES", "30"))
 # the soak runs no strokes). SOAK_REALTIME=1 soaks the real-time emulator.
 REALTIME = os.environ.get("SOAK_REALTIME", "") == "1"
 SAMPLE_S = 15.0
+PAGE_LOAD_MS = 600_000
 MAX_GROWTH_MB = 30.0  # resident memory of the appliance process, second half of the soak, fitted line
 
 
@@ -131,7 +133,9 @@ def run_one_stroke(owner, number: int, grams: float) -> bool:
 
 
 @pytest.mark.slow
-def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_factory):
+def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_factory, monkeypatch):
+    # Every page step may wait minutes on a loaded 2-core machine (the soak measures memory, not speed).
+    monkeypatch.setattr(browser, "LOAD_TIMEOUT_MS", PAGE_LOAD_MS)
     config = tmp_path / "appliance.toml"
     config.write_text("[robot]\nlisten_port = 0\n[emulator]\ncontrol_port = 0\n[panel]\nport = 0\n")
     log = tmp_path / "serve.log"
@@ -148,10 +152,13 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
         assert wait_until(lambda: "robot holding" in log.read_text() or proc.poll() is not None, 120.0), log.read_text()
         url = re.search(r"panel at (http://\S+/)", log.read_text()).group(1)
         memory.start()
-        owner = open_panel(browser_context_factory, url)
-        watcher = open_panel(browser_context_factory, url)
+        # One page after the other, each given minutes: a page's first load waits for the software
+        # renderer that the other page's draws share (a minute or more on a loaded 2-core machine).
+        owner = open_panel(browser_context_factory, url, PAGE_LOAD_MS)
+        wait_for_button(owner, "Take control", PAGE_LOAD_MS)
         take_control(owner)
-        wait_for_button(watcher, "Request control")
+        watcher = open_panel(browser_context_factory, url, PAGE_LOAD_MS)
+        wait_for_button(watcher, "Request control", PAGE_LOAD_MS)
         open_tab(owner, "Demonstrations")
         fill_text(owner, "Name", "soak demonstration")
         press(owner, "Run scripted demonstrator")
