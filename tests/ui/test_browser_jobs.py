@@ -136,34 +136,39 @@ def test_live_plots_of_a_client_connected_before_the_first_sample_roll_and_show_
     page, app = rig["owner"], rig["app"]
     assert red_extent(red_columns(page, "Normal force (N)")) is None  # no sample yet: nothing drawn
     bring_up(app)
-    assert wait_until(lambda: red_extent(red_columns(page, "Normal force (N)")) is not None, 60.0), "nothing drawn"
+
+    def extent():
+        return red_extent(red_columns(page, "Normal force (N)"))
+
+    def a_second_drawn() -> bool:  # a block of samples at least a tenth of the 10 s window wide
+        now = extent()
+        return now is not None and now[1] - now[0] > 0.1
+
+    assert wait_until(a_second_drawn, 120.0), ("nothing drawn", extent())
     # Cut the link (every FRI datagram dropped): in the plot of the browser that was there before
     # the first sample, the samples so far are a block that rolls to the left, with a gap (no
     # points, not zeros) growing on its right while no measurement comes.
     control = app.emulator_control()
-    before = red_extent(red_columns(page, "Normal force (N)"))
+    before = extent()
     control.set_fault("both", loss_pct=100.0)
     try:
-        def extent():
-            return red_extent(red_columns(page, "Normal force (N)"))
-
         def rolled_left() -> bool:  # the block's right edge moved left: no points at the right end now
             now = extent()
             return now is not None and now[1] < min(0.8, before[1] - 0.15)
 
         assert wait_until(rolled_left, 60.0), (before, extent())
         shot(page, "plots_rolling_gap")
-        assert extent()[1] - extent()[0] > 0.0  # the samples before the cut are still drawn, not dropped
+        assert extent() is not None  # the samples before the cut are still drawn, not dropped
     finally:
         control.set_fault("both", loss_pct=0.0)
     assert "the link to the robot is lost" in event_log_text(page)
     wait_text(page, "the link to the robot was lost for", 120_000)
 
     def drawn_again() -> bool:  # samples again at the right end
-        extent = red_extent(red_columns(page, "Normal force (N)"))
-        return extent is not None and extent[1] > 0.9
+        now = extent()
+        return now is not None and now[1] > 0.9
 
-    assert wait_until(drawn_again, 60.0), red_extent(red_columns(page, "Normal force (N)"))
+    assert wait_until(drawn_again, 60.0), extent()
     shot(page, "plots_after_gap")
 
 

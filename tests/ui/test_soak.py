@@ -144,6 +144,9 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
             [sys.executable, "-m", "appliance", "--config", str(config), "--data-dir", str(tmp_path / "data"), "serve"]
             + ([] if REALTIME else ["--lockstep"]),
             stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+            # Ctrl-C must reach it even when pytest runs in the background (where SIGINT is ignored,
+            # and an ignored signal stays ignored in the child).
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
     memory = MemoryLog(proc.pid)
     strokes = refused = sessions = 0
