@@ -33,9 +33,10 @@ from typing import Callable
 import numpy as np
 
 from appliance.errors import UserError
+from drivers.fri.client import LinkCommandError
+from drivers.fri.codec import frame_to_matrix
 from drivers.fri.link import TrajectoryState
 from drivers.fri.motion import DEFAULT_DAMPING, DEFAULT_HOLD_STIFFNESS
-from drivers.fri.process import LinkCommandError
 from drivers.fri.safety import TrajectoryRejected
 from drivers.fri.trajectory import from_samples, point_to_point
 from drivers.types import LinkMode
@@ -85,7 +86,7 @@ class MotionEnd:
     """How a streamed motion ended: the link's final status, the watcher's reason if it stopped
     it, and the cycle samples of the motion (when watched)."""
 
-    status: object  # drivers.fri.process.LinkStatus
+    status: object  # drivers.fri.client.LinkStatus
     stopped_by: str | None
     samples: np.ndarray | None = None
 
@@ -96,19 +97,13 @@ class MotionEnd:
 
 @dataclass(frozen=True)
 class Contact:
-    """Where a guarded move touched: the measured pose (4x4) at the first sample past the
-    threshold, that sample's force against the motion (N), and how far the move had gone (m)."""
+    """Where a guarded move touched: the measured pose (4x4) where the arm holds against the
+    contact, the force against the motion at the first sample past the threshold (N), and how
+    far the move had gone to the contact (m)."""
 
     pose: np.ndarray
     force_n: float
     travel_m: float
-
-
-def frame_matrix(frame12) -> np.ndarray:
-    """FRI 12-float [R|p] row-major as 4x4 (metres)."""
-    T = np.eye(4)
-    T[:3, :] = np.asarray(frame12, dtype=float).reshape(3, 4)
-    return T
 
 
 def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
@@ -253,7 +248,7 @@ class CheckedMotion:
         return self.app.client
 
     def measured_pose(self) -> np.ndarray:
-        return frame_matrix(self.client.status().msr_cart_pos)
+        return frame_to_matrix(self.client.status().msr_cart_pos)
 
     # --- moves ----------------------------------------------------------------------------
     def move_to(self, T_goal: np.ndarray, what: str) -> None:
@@ -302,8 +297,11 @@ class CheckedMotion:
         T_now = self.measured_pose()
         angle = math.radians(rotation_angle_deg(T_now[:3, :3], T_goal[:3, :3]))
         distance = float(np.linalg.norm(T_goal[:3, 3] - T_now[:3, 3]))
-        # Minimum jerk peaks at 1.875 x the mean speed.
-        duration = max(self.min_move_s, 1.875 * angle / self.speed_rad_s, 1.875 * distance / self.speed_m_s)
+        # Minimum jerk peaks at 1.875 x the mean speed and at 5.774 d / T^2 acceleration (kept
+        # within 80 % of the limit: a short move is as quick as the limits allow, not min_move_s).
+        accel = 0.8 * self.client.limits.max_acceleration_m_s2
+        duration = max(self.min_move_s, 1.875 * angle / self.speed_rad_s, 1.875 * distance / self.speed_m_s,
+                       math.sqrt(5.774 * distance / accel))
         points = point_to_point(T_now, T_goal, duration, CONTROL_PERIOD_S, self.stiffness, self.damping)
         try:
             self.app.execute(points)  # the default timeout allows for an emulator slowed by a busy host
@@ -314,6 +312,21 @@ class CheckedMotion:
         except (UserError, ValueError, RuntimeError) as exc:  # an appliance without this module's errors
             raise MotionAborted(f"move to {what} failed: {exc}") from None
 
+    def settle(self, still_m_s: float = 0.003, window_s: float = 0.02, timeout_s: float = 1.0) -> bool:
+        """Wait (up to ``timeout_s``) until the arm has come to rest after a move (TCP speed
+        below ``still_m_s`` over ``window_s`` of cycles); True when it did. A guarded move that
+        starts while the arm still drifts lands sliding."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            recent = self.app.recent_samples(window_s)
+            if len(recent) >= 2:
+                p = recent["msr_cart_pos"].reshape(-1, 3, 4)[:, :, 3]
+                elapsed = float(recent["krc_time_s"][-1] - recent["krc_time_s"][0])
+                if elapsed > 0 and np.linalg.norm(p[-1] - p[0]) / elapsed < still_m_s:
+                    return True
+            time.sleep(0.005)
+        return False
+
     # --- guarded moves --------------------------------------------------------------------
     def guarded_move(self, direction: np.ndarray, travel_m: float, speed_m_s: float, threshold_n: float,
                      force_against: Callable[[np.ndarray], np.ndarray], what: str) -> Contact:
@@ -323,6 +336,9 @@ class CheckedMotion:
         motion (e.g. the F/T force along the board's normal for a move down onto it). The
         move stops at the first sample past the threshold and the robot holds there; a move
         that covers ``travel_m`` without contact raises NoContact, any other end MotionAborted.
+        The contact's pose is the measured pose where the arm holds against what it touched
+        (it stopped the arm: the measurement does not depend on how late the force reading
+        arrived, which a stiff surface makes it worth millimetres at these speeds).
         """
         T_start = self.measured_pose()
         direction = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
@@ -339,15 +355,14 @@ class CheckedMotion:
             past = np.flatnonzero(force > threshold_n)
             if past.size == 0:
                 return None
-            i = int(past[0])
-            contact["pose"] = frame_matrix(samples["msr_cart_pos"][i])
-            contact["force"] = float(force[i])
+            contact["force"] = float(force[int(past[0])])
             return "contact"
 
         end = stream(self.client, points, what=what, watch=watch, connect_timeout_s=self.connect_timeout_s)
         if end.stopped_by == "contact":
-            travel = float(np.dot(contact["pose"][:3, 3] - T_start[:3, 3], direction / np.linalg.norm(direction)))
-            return Contact(contact["pose"], contact["force"], travel)
+            pose = self.measured_pose()
+            travel = float(np.dot(pose[:3, 3] - T_start[:3, 3], direction))
+            return Contact(pose, contact["force"], travel)
         if end.status.mode == LinkMode.STOPPED:
             raise MotionAborted(f"{what}: the force stop latched (the measured force passed the stop limit)",
                                 end.status.trajectory_state, end.status.error)

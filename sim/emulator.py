@@ -32,7 +32,6 @@ import json
 import multiprocessing
 import select
 import socket
-import struct
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -42,7 +41,8 @@ from typing import Any, Callable
 import numpy as np
 
 from drivers.fri.codec import FriState
-from drivers.lifecycle import end_with_parent, single_threaded_children
+from drivers.fri.udp import STAMP_ANCILLARY_BYTES, enable_kernel_timestamps, kernel_stamp_s, parse_host_port
+from runtime.lifecycle import end_with_parent, single_threaded_children
 from sim.demonstrator import EmulatedHand
 from sim.control import DEFAULT_CONTROL_PORT, LOOPBACK, ControlRequestError, ControlServer, EmulatorControlError
 from sim.faults import FaultConfig, FaultConfigError, FaultyPath
@@ -50,16 +50,14 @@ from sim.krc import Krc, KrcConfig, KrcConfigError
 from sim.krc_quality import QualityConfig
 from sim.planing_emulation import PLANING_OPS, PlaningEmulation, handle_planing_request
 
+# What a black box's operator port serves: a person's hands on the plane (sim/demonstrator.py EmulatedHand).
+OPERATOR_OPS = ("ping", "hand_set", "hand_state", "push", "clear_push")
+
 DEFAULT_REMOTE = ("127.0.0.1", 49938)
 SCENES = ("planing", "bare")
 _TIMING_SAMPLES = 1 << 16
 _STOP_CHECK_EVERY = 64
 _FT_SWITCH_INTERVAL_S = 0.0001
-#: Linux SO_TIMESTAMPNS (= SCM_TIMESTAMPNS): the kernel stamps each datagram's
-#: arrival, so the grading sees when an answer arrived, not when this
-#: process got round to reading it. Python's socket module does not name it.
-_SO_TIMESTAMPNS = 35
-_TIMESPEC = struct.Struct("qq")
 
 
 class EmulatorError(RuntimeError):
@@ -80,7 +78,7 @@ class EmulatorConfig:
     control_port: int | None = DEFAULT_CONTROL_PORT  # None: no control channel; 0: any free
     ft_port: int | None = 0  # emulated ATI NETCANOEM behind socketcand on 127.0.0.1; None: no sensor
     ft_seed: int = 0  # the emulated sensor's noise
-    ft_calibration: str = "SI-580-20"  # the emulated Mini45's calibration (drivers.ati.sensor.MINI45_CALIBRATIONS)
+    ft_calibration: str = "SI-580-20"  # the emulated Mini45's calibration (drivers.ati.mini45.MINI45_CALIBRATIONS)
     duration_s: float | None = None
     spin_s: float = 0.0003  # spin this long before each tick (select() oversleeps)
     msr_faults: FaultConfig = field(default_factory=FaultConfig)
@@ -92,10 +90,15 @@ class EmulatorConfig:
     board_state_path: str | None = None  # black box: the board's surface survives restarts here
     balance: bool = True  # serve the lab balance (MT-SICS) on a pseudo-terminal
     balance_seed: int = 0
+    # Black box: the lab operator's hands (OPERATOR_OPS only: guiding the plane in teach mode, as
+    # a person does at a real KRC) on this loopback port; 0: any free. Nothing the client reads.
+    operator_port: int | None = None
 
     def __post_init__(self) -> None:
         if self.black_box and self.control_port is not None:
             raise EmulatorError("a black-box emulator has no control channel: leave the control port unset (-1)")
+        if self.operator_port is not None and not self.black_box:
+            raise EmulatorError("the operator's hands port is for a black box (the control channel has the hand)")
         host, port = self.remote
         if not 0 < int(port) < 65536:
             raise EmulatorError(f"remote port must be 1..65535, got {port}")
@@ -127,14 +130,6 @@ class EmulatorConfig:
             return KrcConfig(cycle_s=cycle_s)
         except KrcConfigError as exc:
             raise EmulatorError(str(exc)) from None
-
-
-def _enable_kernel_timestamps(sock: socket.socket) -> bool:
-    try:
-        sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
-    except OSError:
-        return False
-    return sys.platform.startswith("linux")
 
 
 def _tighten_timer_slack() -> bool:
@@ -193,7 +188,7 @@ def _start_ft_device(config: EmulatorConfig, wrench_source):
     from sim.ati_device import EmulatedNetCanOem
     from sim.socketcand_server import SocketcandServer
 
-    from drivers.ati.sensor import MINI45_CALIBRATIONS
+    from drivers.ati.mini45 import MINI45_CALIBRATIONS
 
     device = EmulatedNetCanOem(None, wrench_source, seed=config.ft_seed,
                                rated_range=MINI45_CALIBRATIONS[config.ft_calibration])
@@ -218,13 +213,15 @@ class Emulator:
             self.fri_sock.close()
             raise EmulatorError(f"cannot bind the KRC socket to {LOOPBACK}:{config.local_port}: {exc}") from None
         self.fri_sock.setblocking(False)
-        self.kernel_timestamps = _enable_kernel_timestamps(self.fri_sock)
-        self._ancbufsize = socket.CMSG_SPACE(_TIMESPEC.size)
+        # kernel arrival stamps: the grading sees when an answer arrived, not when this process read it
+        self.kernel_timestamps = enable_kernel_timestamps(self.fri_sock)
+        self._ancbufsize = STAMP_ANCILLARY_BYTES
         self._wall_minus_perf_s = time.time() - perf_counter()
         self.control = None
-        if config.control_port is not None:
+        self._operator_only = config.control_port is None and config.operator_port is not None
+        if config.control_port is not None or self._operator_only:
             try:
-                self.control = ControlServer(config.control_port)
+                self.control = ControlServer(config.control_port if not self._operator_only else config.operator_port)
             except Exception:
                 self.fri_sock.close()
                 raise
@@ -314,11 +311,8 @@ class Emulator:
 
     def _arrival_s(self, ancdata) -> float:
         """A datagram's arrival on the perf_counter clock (kernel stamp if any)."""
-        for level, kind, data in ancdata:
-            if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
-                sec, nsec = _TIMESPEC.unpack_from(data)
-                return sec + nsec * 1e-9 - self._wall_minus_perf_s
-        return perf_counter()
+        stamp_s = kernel_stamp_s(ancdata)
+        return perf_counter() if stamp_s is None else stamp_s - self._wall_minus_perf_s
 
     def _drain_fri(self) -> None:
         krc, cmd_path, view = self.krc, self.cmd_path, self._rxview
@@ -542,6 +536,8 @@ class Emulator:
 
     def _handle_control(self, req: dict) -> Any:
         op = req["op"]
+        if self._operator_only and op not in OPERATOR_OPS:
+            raise ControlRequestError(f"the operator's hands do {', '.join(OPERATOR_OPS)} only, not {op!r}")
         if op == "ping":
             return {"fri_port": self.fri_address[1], "remote": list(self.remote), "lockstep": self.config.lockstep}
         if op == "push":
@@ -697,20 +693,6 @@ class EmulatorProcess:
 # ----- command line ----------------------------------------------------------
 
 
-def parse_host_port(text: str) -> tuple[str, int]:
-    """'HOST:PORT' -> (host, port); argparse-friendly errors."""
-    host, sep, port = text.rpartition(":")
-    if not sep or not host:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    try:
-        value = int(port)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"port in {text!r} is not a number") from None
-    if not 0 < value < 65536:
-        raise argparse.ArgumentTypeError(f"port in {text!r} must be 1..65535")
-    return host, value
-
-
 def add_emulator_arguments(parser: argparse.ArgumentParser) -> None:
     """The emulator's options (shared by `python -m sim.emulator` and `appliance emulator`)."""
     parser.add_argument("--remote", type=parse_host_port, default=DEFAULT_REMOTE, metavar="HOST:PORT",
@@ -730,6 +712,9 @@ def add_emulator_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--black-box", action="store_true",
                         help="only what a lab has (FRI, the CAN bus, the balance's serial line): no control channel; "
                              "the board is clamped on the bench and planed by whatever touches it")
+    parser.add_argument("--operator-port", type=int, default=-1, metavar="P",
+                        help="black box: the lab operator's hands (hand_set, hand_state, push) on 127.0.0.1:P, for "
+                             "tests that guide the arm in teach mode (0: any free; default -1: off)")
     parser.add_argument("--board", default="A", help="black box: the board preset clamped on the bench (default A)")
     parser.add_argument("--board-seed", type=int, default=0, help="black box: the board's grain seed (default 0)")
     parser.add_argument("--board-state", default=None, metavar="FILE",
@@ -778,6 +763,7 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
             board_seed=args.board_seed,
             board_state_path=args.board_state,
             balance=not args.no_balance,
+            operator_port=None if args.operator_port < 0 else args.operator_port,
         )
     except FaultConfigError as exc:
         raise EmulatorError(str(exc)) from None
@@ -799,13 +785,15 @@ def run_from_args(args: argparse.Namespace, out=sys.stdout) -> int:
             f"emulator: KRC at {emulator.fri_address[0]}:{emulator.fri_address[1]} sending to "
             f"{config.remote[0]}:{config.remote[1]} every {config.cycle_ms:g} ms"
             f"{' (lockstep)' if config.lockstep else ''}; control channel "
-            f"{f'{control[0]}:{control[1]}' if control else 'off'}; F/T sensor (socketcand) "
+            f"{f'{control[0]}:{control[1]}' if control and not config.black_box else 'off'}; F/T sensor (socketcand) "
             f"{f'{emulator.ft_address[0]}:{emulator.ft_address[1]}' if emulator.ft_address else 'off'}; Ctrl-C stops",
             file=out,
             flush=True,
         )
         if emulator.scale_device:
             print(f"emulator: lab balance (MT-SICS, 9600 8N1) on {emulator.scale_device}", file=out, flush=True)
+        if config.black_box and control:
+            print(f"emulator: the operator's hands on {control[0]}:{control[1]}", file=out, flush=True)
         if config.black_box:
             print(f"emulator: black box: no control channel; board {config.board} (seed {config.board_seed}) "
                   f"clamped on the bench" + (f", its surface kept in {config.board_state_path}"

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from drivers.ati.netcanoem import NetCanOemSensor
-from sim.ati_device import EmulatedNetCanOem, constant_wrench
+from sim.ati_device import EmulatedNetCanOem
+from sim.ft_transducer import constant_wrench
 from sim.socketcand_server import SocketcandServer, SocketcandServerError, encode_frame, parse_send
 
 FRAME = re.compile(rb"< frame ([0-9A-F]+) (\d+)\.(\d{6}) ([0-9A-F]*) >")
@@ -113,13 +114,19 @@ def test_frames_of_one_client_reach_the_others(device_server):
 
 def test_bridge_to_a_python_can_bus(bus_pair):
     server_bus, device_bus = bus_pair
-    device = EmulatedNetCanOem(device_bus, constant_wrench(np.zeros(6))).start()
+    load = np.array([3.0, -4.0, 25.0, 0.1, -0.2, 0.05])  # N, N m
+    device = EmulatedNetCanOem(device_bus, constant_wrench(load), noise_std=np.zeros(6), offset=np.zeros(6),
+                               drift_per_kelvin=np.zeros(6)).start()
     try:
         with SocketcandServer(bus=server_bus) as server:
             bus = can.Bus(interface="socketcand", host=server.host, port=server.port, channel="can0")
             with NetCanOemSensor(bus) as sensor:
                 assert sensor.connect().firmware == "2.1.307"
-                assert sensor.read(0.5) is not None
+                sample = sensor.read(0.5)  # raises FtTimeoutError when nothing comes back
+                assert sample.status == 0 and not sample.saturated
+                # the gauge counts are integers: a few mN of quantisation through the calibration matrix
+                error = np.abs(sample.wrench - load)
+                assert np.all(error < [0.02, 0.02, 0.02, 1e-3, 1e-3, 1e-3]), error
     finally:
         device.stop()
 

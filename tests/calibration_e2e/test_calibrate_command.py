@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import appliance.calibrate as procedure
+import appliance.calibration_procedure as procedure
 import appliance.commands.calibrate as command
 from appliance.cli import main
 from calibration.store import latest_calibration
-from fake_wrist_app import FRAMES, FakeWristApp
+from tests.support.fake_wrist_app import FRAMES, FakeWristApp
 
 
 class _CliApp(FakeWristApp):

@@ -36,9 +36,6 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from fri_fake_krc import frame, trajectory
-from link_bench import LinkBench
-
 from drivers.fri import codec
 from drivers.fri.codec import ControlMode, FriQuality, FriState
 from drivers.fri.link import LinkConfig, TrajectoryState
@@ -46,6 +43,8 @@ from drivers.fri.safety import SafetyLimits
 from drivers.fri.setpoint import AGREE_JOINT_RAD, AGREE_M, AGREE_RAD, QUIET_CYCLES
 from drivers.fri.stats import Counter
 from drivers.types import LinkMode
+from tests.support.fri_fake_krc import frame, trajectory
+from tests.support.link_bench import LinkBench
 
 LIMITS = SafetyLimits()
 F32 = 2e-6  # float32 on the wire

@@ -3,18 +3,15 @@ session's protocol): the real Appliance and the test double must both offer ever
 parameters the panel can pass. A change of a signature that would break the panel fails here
 (and in the browser tests against the real appliance, tests/ui/test_browser_jobs.py)."""
 import inspect
-import sys
-from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
 
-from fake_appliance import FakeAppliance, FakeImprovementSession  # noqa: E402
+from tests.support.fake_appliance import FakeAppliance, FakeImprovementSession
 
-from appliance.api import ApplianceApi, ImprovementApi, ImprovementSession  # noqa: E402
-from appliance.improvement import PanelSession  # noqa: E402
-from appliance.service import Appliance  # noqa: E402
+from appliance.api import ApplianceApi, ImprovementApi, ImprovementSession
+from appliance.improvement import PanelSession
+from appliance.service import Appliance
 
 
 def protocol_methods(protocol) -> dict:

@@ -8,7 +8,6 @@ Screenshots go to test-artifacts/ui/jobs_*.png.
 """
 import csv
 import io
-import sys
 import time
 import zipfile
 from pathlib import Path
@@ -18,9 +17,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
 
-from browser import (  # noqa: E402
+from tests.support.browser import (
     button,
     click,
     confirm_motion,
@@ -31,7 +29,7 @@ from browser import (  # noqa: E402
     wait_for_button,
     wait_until,
 )
-from browser_extra import (  # noqa: E402
+from tests.support.browser_extra import (
     aim_camera,
     checkbox,
     download_via,
@@ -39,8 +37,8 @@ from browser_extra import (  # noqa: E402
     scene_pixels,
     screenshot_on_failure,
 )
-from conftest import ARTIFACTS  # noqa: E402
-from panel_pages import (  # noqa: E402
+from tests.support.browser import ARTIFACTS
+from tests.support.panel_pages import (
     choose,
     disabled,
     event_log_text,
@@ -52,12 +50,12 @@ from panel_pages import (  # noqa: E402
     wait_enabled,
     wait_text,
 )
-from real_appliance import appliance_config, bring_up  # noqa: E402
+from tests.support.real_appliance import appliance_config, bring_up
 
-from appliance.service import Appliance  # noqa: E402
-from recorder.export.common import load_for_export  # noqa: E402
-from ui.access import TOKEN_FILE  # noqa: E402
-from ui.panel import Panel  # noqa: E402
+from appliance.service import Appliance
+from recorder.export.common import load_for_export
+from ui.access import TOKEN_FILE
+from ui.panel import Panel
 
 MOTION_BUTTONS = ("Hold", "Teach", "Monitor", "Guided calibration")
 WINDOW_S = 10.0

@@ -17,13 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
 
-import browser  # noqa: E402
-from browser import click, confirm_motion, open_panel, open_tab, take_control, wait_for_button, wait_until  # noqa: E402
-from browser_extra import checkbox  # noqa: E402
-from conftest import ARTIFACTS  # noqa: E402
-from panel_pages import field, fill_text, press, wait_text  # noqa: E402
+from tests.support import browser
+from tests.support.browser import click, confirm_motion, open_panel, open_tab, take_control, wait_for_button, wait_until
+from tests.support.browser_extra import checkbox
+from tests.support.browser import ARTIFACTS
+from tests.support.panel_pages import field, fill_text, press, wait_text
 
 SOAK_MINUTES = float(os.environ.get("SOAK_MINUTES", "30"))
 # Lockstep by default: on a shared 2-core machine under load the real-time link loses measurements

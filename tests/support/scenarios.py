@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from browser import (
+from tests.support.browser import (
     button,
     confirm_motion,
     fill_number,
@@ -17,7 +17,7 @@ from browser import (
     wait_for_button,
     wait_until,
 )
-from panel_pages import choose
+from tests.support.panel_pages import choose
 
 MOVING = ("teach", "execute")
 

@@ -8,7 +8,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from browser import LOAD_TIMEOUT_MS, button, click, wait_until
+from tests.support.browser import LOAD_TIMEOUT_MS, button, click, wait_until
+
+
+def choose(page, label: str, option: str) -> None:
+    """Pick ``option`` in the Viser dropdown (a Mantine Select) labelled ``label``."""
+    row = page.locator("div.mantine-Flex-root").filter(has=page.locator("label").get_by_text(label, exact=True))
+    row.locator("input:not([type=hidden])").last.click()
+    page.get_by_role("option", name=option, exact=True).click()
 
 
 def checkbox(page, label: str):

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from browser import button, click, type_into, wait_until
+from tests.support.browser import button, click, type_into, wait_until
 
 
 def text_of(page, css: str) -> str:
