@@ -100,9 +100,11 @@ class Emulation:
             raise UserError("the hand pushes the arm in teach mode only: switch to Teach first")
         control.push("handle", force.tolist(), [0.0, 0.0, 0.0])
 
-    def run_scripted_demonstrator(self, app, board: str, progress=None, *, seed: int = 0, name: str = "", task: str = "planing"):
+    def run_scripted_demonstrator(self, app, board: str, progress=None, *, seed: int = 0, name: str = "",
+                                  task: str = "planing"):
         """The virtual demonstrator guides the arm in teach mode through one planing stroke on
-        ``board`` while it is recorded (as ``task``); returns the EpisodeInfo."""
+        ``board`` while it is recorded (as ``task``); returns the EpisodeInfo. A demonstration that
+        fails (the hand let go, the arm left teach, the e-stop latched) is kept, flagged and said."""
         from drivers.types import LinkMode
         from sim.demonstrator import DemonstratorError, ScriptedDemonstrator
         from sim.planing.board import PlaningInputError, preset
@@ -114,22 +116,25 @@ class Emulation:
         control = self.control()
         app.set_mode("teach")
         app.wait_connected()
-        app.start_recording(name or f"scripted {board}", task, board,
-                            metadata={"demonstrator": "scripted", "seed": seed})
-        report = (lambda phase, fraction: progress(fraction, phase)) if progress else None
+        episode_id = app.start_recording(name or f"scripted {board}", task, board,
+                                         metadata={"demonstrator": "scripted", "seed": seed})
+        report = DemonstratorProgress(progress) if progress else None
         try:
             summary = ScriptedDemonstrator(control, board, seed=seed,
                                            in_teach=lambda: app.client.status().mode == LinkMode.TEACH).run(report)
         except (DemonstratorError, ValueError) as exc:
-            app.stop_recording()
-            app.set_mode("hold")
-            raise UserError(f"the scripted demonstration failed: {exc}") from None
-        info = app.stop_recording()
+            app.end_failed_demonstration(episode_id, f"the demonstration failed: {exc}")
+            raise UserError(f"the scripted demonstration failed: {exc}; episode {episode_id} is kept, flagged "
+                            "and left out of imitation and exports") from None
         if app.client.status().mode == LinkMode.STOPPED:
-            app.message = "the demonstration latched the e-stop (measured force beyond the stop limit)"
-            raise UserError(f"{app.message}; episode {info.episode_id} is kept, reset the e-stop to go on")
+            app.end_failed_demonstration(episode_id, "the e-stop latched during the demonstration")
+            info = app.estop_info()
+            app.message = "the demonstration latched the e-stop" + (f" ({info.why}, by {info.who})" if info else "")
+            raise UserError(f"{app.message}; episode {episode_id} is kept and flagged: reset the e-stop to go on")
         outcome = (summary.get("stroke") or {}).get("outcome", "none")
-        app.store.label_episode(info.episode_id, info.name, tags=["scripted", f"stroke:{outcome}"])
+        row = app.store.get_episode(episode_id)
+        app.store.label_episode(episode_id, row.name, tags=list(row.tags) + ["scripted", f"stroke:{outcome}"])
+        info = app.stop_recording()
         app.set_mode("hold")
         return info
 
@@ -138,3 +143,20 @@ class Emulation:
         from appliance.trials.emulator_runner import EmulatorStrokeRunner
 
         return EmulatorStrokeRunner(app, board, seed=seed, state_dir=state_dir)
+
+
+class DemonstratorProgress:
+    """The scripted demonstrator's ``(phase, fraction of the phase)`` as one rising fraction of the
+    whole demonstration for ``progress(fraction, message)`` (carry and set down, the stroke, the lift)."""
+
+    SPANS = {"carry": (0.0, 0.2), "set down": (0.2, 0.25), "stroke": (0.25, 0.9), "lift": (0.9, 1.0),
+             "done": (1.0, 1.0)}
+
+    def __init__(self, progress):
+        self._progress = progress
+        self.fraction = 0.0
+
+    def __call__(self, phase: str, fraction: float) -> None:
+        low, high = self.SPANS.get(phase, (self.fraction, self.fraction))
+        self.fraction = max(self.fraction, low + (high - low) * min(max(float(fraction), 0.0), 1.0))
+        self._progress(self.fraction, phase)

@@ -19,13 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from appliance import emulation, motion
-from appliance.api import EpisodeInfo, LinkStatus, LiveState, Progress
+from appliance.api import BoardPreset, EpisodeInfo, EstopInfo, Event, LinkStatus, LiveState, MotionPreview, Progress
 from appliance.calibration_procedure import robot_wrist_frames
 from appliance.config import Config
 from appliance.emulation import Emulation
 from appliance.errors import UserError
-from appliance.motion import MotionError
-from appliance.store import SessionStore
+from appliance.events import EventLog, LinkWatcher, abort_message, utc_now
+from appliance.motion import MotionAborted, MotionError
+from appliance.store import FLAG_TAG, SessionStore, StoreError
 from calibration.errors import CalibrationError
 from calibration.frames import WristFrames
 from calibration.store import latest_calibration
@@ -93,6 +94,10 @@ class Appliance:
         self.ft_bias = np.zeros(6)  # host tare, sensor frame [fx fy fz tx ty tz] N / Nm
         self.message = ""  # the last refusal or fault, for the operator
         self.board_frame = None  # appliance.api.BoardFrame: the board registered on a real robot (3D view)
+        self.event_log = EventLog()
+        self.watcher: LinkWatcher | None = None
+        self._estop: EstopInfo | None = None
+        self._recording_flags: dict | None = None  # {"episode_id", "flags"} of a demonstration being recorded
         self.taught_corners: list = []  # board corners taught in teach mode (base, m), for register_board
         self._chip_scale = None  # the lab balance, opened by chip_scale()
 
@@ -132,6 +137,7 @@ class Appliance:
             self.recorder = Recorder(self.data_dir, self.store, compensator=self._compensator(),
                                      cycle_s=robot.cycle_ms / 1000.0)
             self.load_calibration()
+            self._start_watcher(limits)
         except (LinkError, OSError) as exc:
             self.stop()
             raise UserError(f"cannot start the link on {robot.listen_host}:{listen_port}: {exc}") from None
@@ -156,6 +162,24 @@ class Appliance:
             raise
         for report in self.recovered:
             print(f"appliance: {report}", file=sys.stderr)
+
+    def _start_watcher(self, limits) -> None:
+        self.watcher = LinkWatcher(
+            self.event_log, self.client.status, self._latest_safety_flags, limits.link_loss_timeout_s,
+            limits.stop_force_n, on_mode_left=self._mode_left, on_link_estop=self._link_estop,
+        ).start()
+        for report in self.recovered:
+            self.event_log.add("recovery", str(report), "warning")
+        where = "the emulator" if self.uses_emulator else "the KRC"
+        self.event_log.add("appliance", f"the appliance started on {where}")
+
+    def _latest_safety_flags(self) -> int:
+        recent = self.client.latest_samples(50)
+        return int(np.bitwise_or.reduce(recent["safety_flags"])) if len(recent) else 0
+
+    def _require_running(self) -> None:
+        if self.client is None or self.store is None or self.recorder is None:
+            raise UserError("the appliance is stopped: start it again (appliance serve)")
 
     def _ft_connection(self) -> FtConnection | None:
         sensor = self.config.sensor
@@ -185,23 +209,74 @@ class Appliance:
         return self._emulation("the emulator's control channel").control()
 
     # --- robot -------------------------------------------------------------
-    def set_mode(self, mode: str) -> None:
+    def set_mode(self, mode: str, who: str = "") -> None:
         names = {"monitor": LinkMode.MONITOR, "hold": LinkMode.HOLD, "teach": LinkMode.TEACH}
         if mode not in names:
             raise UserError(f"unknown mode {mode!r}: use monitor, hold or teach")
+        self._require_running()
+        before = self.client.status().mode
+        if before == LinkMode.STOPPED:
+            raise UserError(f"the e-stop is latched ({self._estop_words()}): reset it first")
+        self.watcher.expect(names[mode])
         try:
             self.client.set_mode(names[mode])
         except LinkCommandError as exc:
             raise UserError(str(exc)) from None
+        if before != names[mode]:
+            self.event_log.add("mode", f"mode {mode}", who=who)
 
-    def estop(self) -> None:
+    def estop(self, who: str = "", why: str = "") -> None:
+        self._require_running()
+        already = self.client.status().mode == LinkMode.STOPPED
+        self.watcher.expect(LinkMode.STOPPED)
         self.client.estop()
+        if not already:
+            self._estop = EstopInfo(who or "unknown", why or "the STOP button", utc_now())
+            self.event_log.add("estop", f"E-STOP: {self._estop.why}; the arm holds where it is", "error", who=who)
 
-    def reset(self) -> None:
+    def reset(self, who: str = "") -> None:
+        self._require_running()
+        stopped = self.client.status().mode == LinkMode.STOPPED
+        self.watcher.expect(LinkMode.HOLD)
         try:
             self.client.reset()
         except LinkCommandError as exc:
             raise UserError(str(exc)) from None
+        if stopped:
+            self.event_log.add("estop", "e-stop reset: the arm holds", who=who)
+        self._estop = None
+
+    def estop_info(self) -> EstopInfo | None:
+        """Who latched the e-stop, why and when; None while it is not latched."""
+        if self.client is None or self.client.status().mode != LinkMode.STOPPED:
+            return None
+        return self._estop or EstopInfo("unknown", "the e-stop is latched", "")
+
+    def _estop_words(self) -> str:
+        info = self.estop_info()
+        return "latched" if info is None else f"{info.why}, by {info.who}"
+
+    def _link_estop(self, why: str) -> None:
+        self._estop = EstopInfo("the link's safety guard", why, utc_now())
+
+    def _mode_left(self, old: LinkMode, new: LinkMode, cause: str) -> None:
+        """The link changed the mode by itself: flag a demonstration whose arm left teach mode."""
+        watch = self._recording_flags
+        if watch is None or old != LinkMode.TEACH:
+            return
+        flag = f"the arm left teach mode while recording ({cause})"
+        if flag not in watch["flags"]:
+            watch["flags"].append(flag)
+            self.event_log.add("recording", f"episode {watch['episode_id']}: {flag}; the recording goes on but is "
+                                            "flagged (left out of imitation and exports): stop it and record again",
+                               "warning")
+
+    # --- events ---------------------------------------------------------------
+    def events(self, since: int = 0) -> list[Event]:
+        return self.event_log.since(since)
+
+    def log_event(self, kind: str, message: str, level: str = "info", who: str = "") -> Event:
+        return self.event_log.add(kind, message, level, who)
 
     @property
     def wrist_frames(self) -> WristFrames:
@@ -241,17 +316,22 @@ class Appliance:
     def execute(self, points: np.ndarray, timeout_s: float | None = None):
         """Check and stream a trajectory, then wait until it ends (appliance/motion.py); returns
         the final link status. Raises a MotionError naming the violated limit, or why the
-        motion stopped early; the message is kept for the panel."""
+        motion stopped early (in the operator's words); the message is kept for the panel."""
+        self._require_running()
         try:
             return motion.execute(self.client, points, timeout_s=timeout_s)
+        except MotionAborted as exc:
+            if exc.state is None or not exc.state.name.startswith("ABORTED"):
+                self.message = str(exc)
+                raise
+            self.message = abort_message(exc.state)
+            raise MotionAborted(self.message, exc.state, exc.error) from None
         except MotionError as exc:
             self.message = str(exc)
             raise
 
     def preview(self, points: np.ndarray, description: str):
         """What a motion will do, for the operator's confirmation."""
-        from appliance.api import MotionPreview
-
         return MotionPreview(
             description=description,
             duration_s=float(points["t_s"][-1]) if len(points) else 0.0,
@@ -294,14 +374,23 @@ class Appliance:
         """The guided tool-load calibration (appliance/calibration_procedure.py) with default settings."""
         from appliance.calibration_procedure import run_calibration
 
+        self._require_running()
         report = (lambda event: progress(event.fraction, event.message)) if progress else None
-        return run_calibration(self, self._wrist, self.data_dir, progress=report).summary()
+        try:
+            summary = run_calibration(self, self._wrist, self.data_dir, progress=report).summary()
+        except UserError as exc:
+            self.event_log.add("calibration", f"calibration failed: {exc}", "error")
+            raise
+        self.event_log.add("calibration", f"calibration saved: tool {summary['mass_kg']:.3g} kg "
+                                          f"({Path(summary['file']).name})")
+        return summary
 
     # --- recording ------------------------------------------------------------
     def start_recording(
         self, name: str = "", task: str = "", board: str = "", kind: str = "demonstration", metadata: dict | None = None
     ) -> int:
         """Start an episode (a kinesthetic demonstration or a rollout); returns its id."""
+        self._require_running()
         if self.recorder.recording:
             raise UserError("a recording is already running: stop it first")
         meta = dict(metadata or {})
@@ -314,6 +403,16 @@ class Appliance:
             raise UserError(str(exc)) from None
         if name:
             self.store.label_episode(handle.id, name)
+        if kind == "demonstration":
+            self._recording_flags = {"episode_id": handle.id, "flags": []}
+            mode = self.client.status().mode
+            if mode != LinkMode.TEACH:
+                flag = f"recorded while the arm was in {mode.name.lower()} mode, not teach"
+                self._recording_flags["flags"].append(flag)
+                self.event_log.add("recording", f"episode {handle.id}: {flag}: it is flagged (left out of "
+                                                "imitation and exports); switch to Teach to demonstrate", "warning")
+            else:
+                self.event_log.add("recording", f"recording episode {handle.id}")
         return handle.id
 
     def add_event(self, kind: str, data: dict | None = None) -> None:
@@ -321,39 +420,70 @@ class Appliance:
             self.recorder.add_event(kind, data)
 
     def stop_recording(self) -> EpisodeInfo:
+        self._require_running()
         if not self.recorder.recording:
             raise UserError("no recording is running")
         episode_id = self.recorder.episode.id
+        watch, self._recording_flags = self._recording_flags, None
         try:
             self.recorder.stop()
         except RecordingError as exc:
             raise UserError(str(exc)) from None
-        return self.episode_info(episode_id)
+        if watch is not None and watch["flags"]:
+            self.flag_episode(episode_id, *watch["flags"])
+        info = self.episode_info(episode_id)
+        if info.kind == "demonstration":
+            flagged = f", FLAGGED: {'; '.join(info.flags)}" if info.flags else ""
+            self.event_log.add("recording", f"saved episode {episode_id} ({info.duration_s:.1f} s){flagged}",
+                               "warning" if info.flags else "info")
+        return info
+
+    def flag_episode(self, episode_id: int, *flags: str) -> None:
+        """Mark an episode as not an ordinary recording (kept, listed, left out of imitation and default exports)."""
+        row = self._row(episode_id)
+        tags = list(row.tags) + [FLAG_TAG + f for f in flags if f and FLAG_TAG + f not in row.tags]
+        self.store.label_episode(episode_id, row.name, tags=tags)
+
+    def _row(self, episode_id: int):
+        self._require_running()
+        try:
+            return self.store.get_episode(episode_id)
+        except StoreError:
+            raise UserError(f"there is no episode {episode_id}") from None
 
     def episode_info(self, episode_id: int) -> EpisodeInfo:
-        row = self.store.get_episode(episode_id)
+        row = self._row(episode_id)
         duration, peak = _episode_summary(row.path)
         return EpisodeInfo(
             episode_id=row.id, kind=row.kind, name=row.name, task=row.task, board=row.board,
-            started_at=row.started_at, duration_s=duration, peak_force_n=peak, path=row.path,
+            started_at=row.started_at, duration_s=duration, peak_force_n=peak, path=row.path, flags=row.flags,
         )
 
     def episodes(self, kind: str | None = None) -> list[EpisodeInfo]:
-        return [self.episode_info(row.id) for row in self.store.list_episodes(kind=kind)]
+        """The finished episodes (one being recorded is listed once it is saved)."""
+        self._require_running()
+        return [self.episode_info(row.id) for row in self.store.list_episodes(kind=kind) if row.status != "recording"]
 
     def episode_arrays(self, episode_id: int):
         """The episode as aligned arrays (recorder.reader.Episode)."""
-        row = self.store.get_episode(episode_id)
+        row = self._row(episode_id)
         try:
             return load_episode(row.path)
         except EpisodeReadError as exc:
             raise UserError(f"episode {episode_id} cannot be read: {exc}") from None
 
-    def delete_episode(self, episode_id: int) -> None:
+    def delete_episode(self, episode_id: int, who: str = "") -> None:
+        row = self._row(episode_id)
         self.store.delete_episode(episode_id)
+        self.event_log.add("store", f"deleted episode {episode_id} ({row.name or row.kind}); its file is kept",
+                           who=who)
 
     # --- state for the panel ----------------------------------------------------
     def link_status(self) -> LinkStatus:
+        if self.client is None:
+            return LinkStatus(fri_state="OFF", quality="-", mode="off", connected=False, cycles=0, deadline_misses=0,
+                              latency_p99_us=float("nan"), ft_status="-", ft_samples_missing=0,
+                              message="the appliance is stopped")
         st = self.client.status()
         stats = st.stats
         return LinkStatus(
@@ -367,12 +497,19 @@ class Appliance:
             ft_status="ok" if st.ft_connected else (st.ft_error or "no sensor"),
             ft_samples_missing=stats["ft_missing"],
             message=self.message or st.error or st.hold_reason,
+            ft_valid_pct=self._ft_valid_pct() if st.ft_connected else float("nan"),
             foreign_datagrams=stats["foreign_datagrams"],
             implausible_measurements=stats["implausible"],
             controller=st.controller,
         )
 
+    def _ft_valid_pct(self) -> float:
+        recent = self.client.latest_samples(int(1000.0 / self.config.robot.cycle_ms))
+        return 100.0 * float(recent["ft_valid"].mean()) if len(recent) else float("nan")
+
     def live_state(self) -> LiveState | None:
+        if self.client is None or self.recorder is None:
+            return None
         recent = self.client.latest_samples(20)
         if len(recent) == 0:
             return None
@@ -391,9 +528,10 @@ class Appliance:
             _, comp_base = self.recorder.compensator.contact_wrench_batch(valid["ft_wrench"][-1:], frames[-1:, :, :3])
             wrench_base = comp_base[0]
         return LiveState(t_s=float(last["t_host_s"]), q_rad=last["msr_jnt_pos"].copy(), tcp_pose=tcp,
-                         wrench_base=wrench_base, tcp_speed_m_s=speed)
+                         wrench_base=wrench_base, tcp_speed_m_s=speed, wrench_valid=bool(len(valid)))
 
     def recent_samples(self, seconds: float) -> np.ndarray:
+        self._require_running()
         return self.client.latest_samples(int(seconds * 1000.0 / self.config.robot.cycle_ms))
 
     # --- emulator-only conveniences (appliance/emulation.py) ---------------------
@@ -449,6 +587,15 @@ class Appliance:
         self.taught_corners = []
         return self.board_frame
 
+    def end_failed_demonstration(self, episode_id: int, why: str) -> None:
+        """Stop the recording of a demonstration that failed: kept, flagged with ``why``, said in the event log."""
+        if self._recording_flags is not None:
+            self._recording_flags["flags"].append(why)
+        info = self.stop_recording()
+        self.event_log.add("recording", f"scripted demonstration: {why}; episode {info.episode_id} is kept and "
+                                        "flagged", "error")
+        if self.client.status().mode != LinkMode.STOPPED:
+            self.set_mode("hold")
     def teach_board_corner(self) -> np.ndarray:
         """Teach mode: keep where the operator holds the plane (its TCP) as a corner of the board;
         the last two taught are the ones ``register_board(extent="corners")`` uses."""
@@ -497,20 +644,48 @@ class Appliance:
 
     # --- export -----------------------------------------------------------------
     def export(self, fmt: str, out_dir: str, episode_ids: list[int] | None, progress: Progress | None = None) -> str:
+        """Export episodes (default: every unflagged one; flagged ones only when chosen) to ``out_dir``."""
         from recorder.export import ExportError, export_episodes, no_progress
 
-        rows = self.store.list_episodes() if not episode_ids else [self.store.get_episode(i) for i in episode_ids]
-        if not rows:
-            raise UserError("no episodes to export")
+        self._require_running()
+        if episode_ids:
+            rows = [self._row(i) for i in episode_ids]
+        else:
+            every = self.store.list_episodes()
+            rows = [r for r in every if not r.flags]
+            if not rows:
+                left = len(every) - len(rows)
+                raise UserError("no episodes to export" + (f" ({left} flagged ones are left out unless chosen)"
+                                                           if left else ""))
         try:
             export_episodes([r.path for r in rows], out_dir, fmt, progress=progress or no_progress)
         except (ValueError, OSError, ExportError, EpisodeReadError) as exc:
+            self.event_log.add("export", f"export failed: {exc}", "error")
             raise UserError(f"export failed: {exc}") from None
+        self.event_log.add("export", f"exported {len(rows)} episode(s) as {fmt} to {out_dir}")
         return str(out_dir)
+
+    # --- previews and boards ----------------------------------------------------
+    def preview_action(self, action: str, **params) -> MotionPreview:
+        """What a panel action will do before it is confirmed (appliance/previews.py)."""
+        from appliance import previews
+
+        self._require_running()
+        return previews.preview_action(self, action, **params)
+
+    def board_presets(self) -> list[BoardPreset]:
+        from sim.planing import BOARD_PRESETS
+
+        return [BoardPreset(b.name, f"{b.species.name}, {100 * b.length_m:.0f} x {100 * b.width_m:.0f} cm, "
+                                    f"{b.moisture_pct:g} % moisture, blade {b.blade_projection_mm:g} mm")
+                for b in BOARD_PRESETS.values()]
 
     def stop(self) -> None:
         if getattr(self, "_trials", None) is not None:
             self._trials.stop()
+        if self.watcher is not None:
+            self.watcher.stop()
+            self.watcher = None
         if self._chip_scale is not None:
             self._chip_scale.close()
             self._chip_scale = None

@@ -45,7 +45,8 @@ from scipy.spatial.transform import Rotation
 
 from appliance import motion
 from appliance.errors import UserError
-from appliance.motion import CheckedMotion, MotionError
+from appliance.events import abort_message
+from appliance.motion import CheckedMotion, MotionAborted, MotionError
 from appliance.trials.stroke_runner import (MAX_COMMANDED_FORCE_N, StrokeOutcome, StrokeRunner, StrokeRunnerError,
                                             validated_rollout)
 from calibration.frames import sign_continuous
@@ -251,6 +252,10 @@ class EmulatorStrokeRunner(StrokeRunner):
     def _move(self, goal: np.ndarray, what: str) -> None:
         try:
             self.motion.move_to(goal, what)
+        except MotionAborted as exc:
+            if exc.link_dropped:  # in the operator's words: what was lost, that the arm holds, what to do
+                raise EmulatorRunnerError(abort_message(exc.state, what)) from None
+            raise EmulatorRunnerError(str(exc)) from None
         except MotionError as exc:
             raise EmulatorRunnerError(str(exc)) from None
 

@@ -1,4 +1,4 @@
-"""More Playwright helpers: Mantine dropdowns and checkboxes, Viser file
+"""More Playwright helpers: Mantine checkboxes, Viser file
 downloads, and aiming the 3D camera from the server so a test can put the
 mouse on a scene object (pinhole projection of world points to page pixels)."""
 from __future__ import annotations
@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tests.support.browser import LOAD_TIMEOUT_MS, button, wait_until
+from tests.support.browser import LOAD_TIMEOUT_MS, button, click, wait_until
 
 
 def choose(page, label: str, option: str) -> None:
@@ -24,10 +24,10 @@ def checkbox(page, label: str):
     return row.locator("input[type=checkbox]").last
 
 
-def download_via(page, button_name: str, timeout_ms: int = 20_000):
+def download_via(page, button_name: str, timeout_ms: int = 120_000):
     """Click a panel button that sends a file (saved at once); the Playwright Download."""
     with page.expect_download(timeout=timeout_ms) as info:
-        button(page, button_name).click()
+        click(button(page, button_name), timeout_ms)  # through the DOM (browser.click)
     return info.value
 
 
@@ -99,9 +99,7 @@ def press_drag(page, start_xy, end_xy, steps: int = 3) -> None:
 
     Few steps: with software WebGL each mouse event takes most of a second."""
     page.mouse.move(*start_xy)
-    page.wait_for_timeout(150)
     page.mouse.down()
-    page.wait_for_timeout(150)
     page.mouse.move(*end_xy, steps=steps)
 
 

@@ -10,7 +10,7 @@ from ui.access import TOKEN_FILE
 from appliance.api import supports_improvement
 
 # The longer scenarios (minutes of browser + emulator time) are `slow`: `make soak`.
-# Their fake-appliance twins in test_browser_fake.py run by default.
+# The default suite runs every user job on the lockstep emulator: test_browser_jobs.py.
 
 
 @pytest.fixture(scope="module")
@@ -26,11 +26,6 @@ def appliance(robot):
     if robot.link_status().mode == "stopped":
         robot.reset()
     return robot
-
-
-def test_login_with_token_and_refusal_without(appliance, panel_factory, browser_context_factory, tmp_path):
-    panel = panel_factory(appliance, require_token=True, data_dir=tmp_path)
-    scenarios.login_gate(browser_context_factory, panel.url, (tmp_path / TOKEN_FILE).read_text().strip())
 
 
 @pytest.mark.slow  # a real-time demonstration: minutes on a loaded 2-core machine
