@@ -16,6 +16,7 @@ from appliance.errors import UserError
 from calibration.frames import WristFrames, invert_transform, make_transform
 from calibration.tool_load import GRAVITY_BASE_MPS2
 from drivers.fri.link import TrajectoryState
+from drivers.fri.safety import SafetyLimits
 from drivers.types import CYCLE_SAMPLE_DTYPE
 
 # Sensor 8 cm above the reported (TCP) frame, z flipped: like the emulator's plane.
@@ -50,6 +51,7 @@ class Status:
 class FakeClient:
     def __init__(self, arm: "FakeWristApp"):
         self._arm = arm
+        self.limits = SafetyLimits()  # the link's defaults: what a checked move is planned within
 
     def status(self) -> Status:
         arm = self._arm
