@@ -61,6 +61,10 @@ MOTION_BUTTONS = ("Hold", "Teach", "Monitor", "Guided calibration")
 WINDOW_S = 10.0
 
 
+# Every panel job against the real appliance takes minutes of browser time on 2 cores: make soak.
+pytestmark = pytest.mark.slow
+
+
 def shot(page, name: str) -> None:
     page.screenshot(path=str(ARTIFACTS / f"jobs_{name}.png"))
 
