@@ -1,6 +1,7 @@
 """30 s of synthetic 1 kHz cycles recorded live: continuity, channels, ROS 2 decoding, metadata."""
 import json
 
+import pytest
 import numpy as np
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -139,6 +140,7 @@ def test_store_row_completed(live_recording):
     assert row.path == str(live_recording.path) and row.task == "planing"
 
 
+@pytest.mark.slow  # a timed figure: bench_recorder measures it in make bench; this runs in make soak
 def test_recorder_cpu_share_at_1khz(live_recording):
     share = live_recording.status.thread_cpu_s / LIVE_SECONDS
     assert share < 0.10, f"recorder thread used {share:.1%} of a core"

@@ -220,6 +220,7 @@ def test_control_rejects_bad_requests(remote, emulator, control):
     remote.run_for(0.02)  # the emulator keeps running
 
 
+@pytest.mark.slow  # a timed figure: bench_emulator measures it in make bench; this runs in make soak
 def test_lockstep_runs_faster_than_real_time(remote):
     emu = start_emulator(remote, lockstep=True)
     try:
