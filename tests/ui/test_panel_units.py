@@ -304,4 +304,9 @@ def test_an_event_set_off_its_loop_still_wakes_its_waiter_through_the_threadsafe
         pusher.join()
         return result
 
-    assert asyncio.run(run()) == "woken"
+    # In a thread of its own: the browser tests' Playwright sync API leaves an event loop running in this one.
+    results: list[str] = []
+    runner = threading.Thread(target=lambda: results.append(asyncio.run(run())))
+    runner.start()
+    runner.join(10.0)
+    assert results == ["woken"]
