@@ -20,7 +20,20 @@ def robot(tmp_path_factory):
     app.stop()
 
 
-def test_a_trial_starts_pauses_resumes_and_finishes_from_the_trials_tab(robot, panel_factory, browser_context_factory):
+def hold_until_paused(monkeypatch, service, after_rollouts: int, timeout_s: float = 60.0) -> None:
+    """Make the trial thread wait, after its first rollouts, until the trial is paused (a basketball
+    trial of 21 rollouts can finish in a second, before a click on Pause arrives)."""
+    done = service._rollout_done
+
+    def listener(seq, phase, request, result):
+        done(seq, phase, request, result)
+        if seq + 1 == after_rollouts:
+            wait_until(lambda: service.status().state == "paused", timeout_s)
+    monkeypatch.setattr(service, "_rollout_done", listener)
+
+
+def test_a_trial_starts_pauses_resumes_and_finishes_from_the_trials_tab(robot, panel_factory, browser_context_factory,
+                                                                        monkeypatch):
     panel = panel_factory(robot)
     page = open_panel(browser_context_factory, panel.url)
     try:
@@ -36,6 +49,7 @@ def test_a_trial_starts_pauses_resumes_and_finishes_from_the_trials_tab(robot, p
         choose(page, "Task", "basketball")
         choose(page, "Method", "dr")
         fill_number(page, "Budget / search", 2)
+        hold_until_paused(monkeypatch, robot.trials, after_rollouts=2)
         button(page, "Start trial").click()
         assert wait_until(lambda: robot.trials.status().rollouts >= 2, 120.0)
         button(page, "Pause").click()
