@@ -16,9 +16,12 @@ from __future__ import annotations
 import json
 import threading
 
+import numpy as np
+
 from appliance.api import (ChipEntry, MotionPreview, Progress, SessionProgress, SessionReport, SessionSummary,
                            StrokeRequest)
 from appliance.errors import UserError
+from appliance.events import abort_message
 from appliance.trials.emulator_runner import stroke_points
 from appliance.trials.imitation import demo_arrays_from_episode
 from appliance.trials.planing_session import SCALE_OPERATOR, SESSION_KIND, PlaningSession, SessionSettings
@@ -42,7 +45,6 @@ class PanelSession:
 
     def _lab_runner(self):
         from appliance.trials.lab_runner import LabStrokeRunner
-        from appliance.trials.weighing import ChipScale
 
         frame = self.session.board_frame()
         if frame is None:
@@ -51,8 +53,7 @@ class PanelSession:
                 raise UserError("register the board first (Register board), with the plane parked over it")
             self.session.set_board_frame(frame)
         self.app.board_frame = frame
-        if self.app.config.scale.port:
-            self.scale = ChipScale.open(self.app.config.scale)
+        self.scale = self.app.chip_scale()  # the appliance's one connection, closed when it stops
         return LabStrokeRunner(self.app, frame, self.session.board, scale=self.scale, say=self._tell)
 
     def _tell(self, message: str) -> None:
@@ -118,6 +119,30 @@ class PanelSession:
     def report(self) -> SessionReport:
         return self.session.report()
 
+    # --- what the chip dialog shows beside the entry ------------------------------
+    def stroke_profile(self, stroke_index: int):
+        """The measured normal force of stroke ``stroke_index`` (0-based): (t_s from its start, newtons),
+        from its recorded episode; None when it has none."""
+        if not 0 <= stroke_index < len(self.session.strokes):
+            return None
+        episode_id = self.session.strokes[stroke_index].episode_id
+        if episode_id is None:
+            return None
+        arrays = demo_arrays_from_episode(self.app.episode_arrays(episode_id))
+        t = np.asarray(arrays["t_s"], dtype=float)
+        return t - t[0], np.asarray(arrays["normal_force_n"], dtype=float)
+
+    def stroke_problem(self, stroke_index: int) -> str:
+        """What went wrong in stroke ``stroke_index``, in the operator's words; "" when nothing did."""
+        if not 0 <= stroke_index < len(self.session.strokes):
+            return ""
+        details = self.session.strokes[stroke_index].details or {}
+        if details.get("aborted"):
+            return abort_message(_abort_state(details["aborted"]), "the stroke")
+        if details.get("stalled"):
+            return "the plane stalled in the wood during the stroke"
+        return ""
+
 
 def start(app, demo_id: int | None, board: str, settings: SessionSettings | None = None) -> PanelSession:
     """A new session imitating demonstration ``demo_id`` on ``board``; on a real robot with the
@@ -125,13 +150,10 @@ def start(app, demo_id: int | None, board: str, settings: SessionSettings | None
     if demo_id is None:
         if app.board_frame is None:
             raise UserError("choose a demonstration, or register the board to plane its typical stroke")
+        from appliance.trials.boards import board_spec
         from appliance.trials.lab_runner import demonstration_on_board
-        from sim.planing import PlaningInputError, preset
 
-        try:
-            name = preset(board).name
-        except PlaningInputError as exc:
-            raise UserError(str(exc)) from None
+        name = board_spec(board).name
         tool = app.client.status().msr_cart_pos.reshape(3, 4)[:, :3]
         demo = demonstration_on_board(app.board_frame, name, tool, seed=(settings or SessionSettings()).seed)
     else:
@@ -159,3 +181,12 @@ def summaries(app) -> list[SessionSummary]:
             strokes_done=len(session.weights()), strokes_total=session.total_strokes, finished=session.finished,
         ))
     return out
+
+
+def _abort_state(name: str):
+    from drivers.fri.link import TrajectoryState
+
+    try:
+        return TrajectoryState[str(name).upper()]
+    except KeyError:
+        return name

@@ -136,6 +136,9 @@ class StoreError(RuntimeError):
     """A store operation that cannot be done (unknown id, bad value, newer schema)."""
 
 
+FLAG_TAG = "flag:"  # an episode tag that marks it as not an ordinary recording (with the reason)
+
+
 class StoreDamagedError(StoreError, UserError):
     """The database file is damaged; the message says how to restore it."""
 
@@ -164,6 +167,12 @@ class EpisodeRow:
     name: str
     tags: list
     deleted_at: str | None
+
+    @property
+    def flags(self) -> tuple[str, ...]:
+        """Why the episode is not an ordinary one (tags "flag:..."): left out of imitation and
+        default exports."""
+        return tuple(t[len(FLAG_TAG):] for t in self.tags if t.startswith(FLAG_TAG))
 
 
 @dataclass(frozen=True)

@@ -15,12 +15,11 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: tests.learning.demos
 
 import numpy as np
 
-from appliance.learning import dmp as dmp_module
+from appliance.learning import forcing_term, transformation_system
 from appliance.learning import (LearningRateModel, active_incremental_learning, fit_dmp,
                                 fit_empirical_bayes, fit_quaternion_dmp, polynomial_features,
                                 run_via_point_study, structured_covariance, structured_prior_scale)
@@ -63,7 +62,7 @@ def eight_dim_demo(n_samples: int = 1000):
 def bench_dmp(reference) -> None:
     t, y = eight_dim_demo()
     dt = t[1] - t[0]
-    clear = lambda: (dmp_module._cached_basis.cache_clear(), dmp_module._cached_response.cache_clear())
+    clear = lambda: (forcing_term.basis_on_grid.cache_clear(), transformation_system.linear_response.cache_clear())
     for n_kernels in (14, 50):
         fit_dmp(t, y, n_kernels)
         ours = median_time(lambda: fit_dmp(t, y, n_kernels))
@@ -96,7 +95,7 @@ def bench_dmp(reference) -> None:
 
 
 def bench_reproduction() -> None:
-    from learning.demos import planing_stroke, reaching_with_force
+    from tests.learning.demos import planing_stroke, reaching_with_force
     t, y = reaching_with_force()
     rolled = fit_dmp(t, y, 50).rollout(t[1] - t[0]).positions
     error = np.sqrt(np.mean((rolled - y) ** 2, axis=0)) / np.ptp(y, axis=0)
@@ -120,7 +119,7 @@ def bench_reproduction() -> None:
 
 
 def bench_structured_noise() -> None:
-    from learning.demos import planing_stroke
+    from tests.learning.demos import planing_stroke
     from appliance.learning import Exploration
     t, y = planing_stroke()
     model = fit_dmp(t, y, 14)

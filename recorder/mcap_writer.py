@@ -27,9 +27,9 @@ from calibration.filters import SteadyStateWrenchKalman
 from calibration.frames import WristFrames
 from calibration.gravity_compensation import GravityCompensator
 from calibration.tool_load import bias_only_load
+from drivers.fri.codec import frames_to_rotations_positions, wrench_from_tcp_ft
 from drivers.types import CYCLE_SAMPLE_DTYPE, LinkMode, SafetyFlag
 from recorder import channels as ch
-from recorder.conversion import fri_frames_to_rotation_translation, rotation_to_quaternion_xyzw, wrench_from_fri_order
 from recorder.mcap_file import BlockMcapWriter
 from recorder.ros2_types import CdrWriter, split_stamp
 
@@ -241,8 +241,8 @@ class EpisodeWriter:
             (ch.TCP_POSE_SETPOINT, "setpoint_cart_pos"),
         )
         n = len(r)
-        R, p = fri_frames_to_rotation_translation(np.concatenate([r[column] for _, column in poses]))
-        q = rotation_to_quaternion_xyzw(R)
+        R, p = frames_to_rotations_positions(np.concatenate([r[column] for _, column in poses]))
+        q = quaternions_xyzw(R)
         for k, (channel, _) in enumerate(poses):
             raw, f = self._batch(channel, log_ns)
             f["position"] = p[k * n : (k + 1) * n]
@@ -251,7 +251,7 @@ class EpisodeWriter:
 
     def _write_robot_wrenches(self, r: np.ndarray, log_ns: np.ndarray, seq: np.ndarray) -> None:
         for channel, column in ((ch.WRENCH_KRC_ESTIMATE, "est_ext_tcp_ft"), (ch.WRENCH_SETPOINT, "setpoint_tcp_ft")):
-            w = wrench_from_fri_order(r[column])
+            w = wrench_from_tcp_ft(r[column])
             raw, f = self._batch(channel, log_ns)
             f["force"] = w[:, :3]
             f["torque"] = w[:, 3:]
@@ -263,15 +263,11 @@ class EpisodeWriter:
             # The filter still predicts through cycles without a sample.
             self.ft_filter.filter_cycles(np.zeros((len(r), 6)), valid, steps)
             return
-        R_base_flange, _ = fri_frames_to_rotation_translation(r["msr_cart_pos"])
+        R_base_flange, _ = frames_to_rotations_positions(r["msr_cart_pos"])
         comp_sensor = np.zeros((len(r), 6))
         comp_sensor[valid], comp_base = self.compensator.contact_wrench_batch(r["ft_wrench"][valid], R_base_flange[valid])
         filtered = self.ft_filter.filter_cycles(comp_sensor, valid, steps)[valid]
-        R_base_sensor = R_base_flange[valid] @ self.compensator.frames.T_flange_sensor[:3, :3]
-        filtered_base = np.concatenate(
-            (np.einsum("nij,nj->ni", R_base_sensor, filtered[:, :3]), np.einsum("nij,nj->ni", R_base_sensor, filtered[:, 3:])),
-            axis=1,
-        )
+        filtered_base = self.compensator.base_axes(filtered, R_base_flange[valid])
         log_v, seq_v = log_ns[valid], seq[valid]
         stamp = self.log_time_ns(r["ft_t_host_s"][valid])
         for channel, wrench in (
@@ -430,3 +426,31 @@ class EpisodeWriter:
         self._file.close()
         self._closed = True
         return self.path
+
+
+def quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) to unit quaternions (N, 4) in ROS order x, y, z, w, with w >= 0.
+
+    Shepperd's method, all four cases evaluated per row and the safe one picked; the result is
+    normalised (the frames come as float32). Not scipy's Rotation.from_matrix: on the recorder's
+    small batches that is 2.2x slower (328 against 147 us per 20 frames, scipy 1.17.1), which took
+    the recorder thread from under 10 % to 14 % of a core at 1 kHz (tests/recorder/test_recording.py).
+    """
+    R = np.asarray(rotations, dtype=np.float64)
+    r00, r11, r22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
+    d21, d02, d10 = R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]
+    s01, s02, s12 = R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1]
+    diag = np.stack((r00 + r11 + r22, r00 - r11 - r22, -r00 + r11 - r22, -r00 - r11 + r22))  # (4, N)
+    pick = np.argmax(diag, axis=0)
+    s = 2.0 * np.sqrt(np.maximum(1.0 + diag[pick, np.arange(len(pick))], 1e-300))
+    quarter_s2 = 0.25 * s * s
+    num = np.stack((
+        np.stack((d21, d02, d10, quarter_s2)),
+        np.stack((quarter_s2, s01, s02, d21)),
+        np.stack((s01, quarter_s2, s12, d02)),
+        np.stack((s02, s12, quarter_s2, d10)),
+    ))  # (case, component, N)
+    q = num[pick, :, np.arange(len(pick))] / s[:, None]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[q[:, 3] < 0] *= -1.0
+    return q

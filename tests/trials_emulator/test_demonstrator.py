@@ -4,10 +4,9 @@ bad hand commands."""
 import numpy as np
 import pytest
 
-from physics_bench import PhysicsBench
-
 from sim.demonstrator import EmulatedHand, HandCommandError, HumanVariation, ScriptedDemonstrator, knob_share
 from sim.planing import demo_spec
+from tests.support.physics_bench import PhysicsBench
 
 
 def stroke_log(bench, summary):
