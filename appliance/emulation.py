@@ -28,6 +28,10 @@ class Emulation:
         self.config = config
         self.lockstep = lockstep
         self.process = None  # sim.emulator.EmulatorProcess
+        # Lockstep with the clock held: the sendSeqCount of the last measurement the link answered
+        # (LinkClient.answered_krc_seq); every control request carries it, so the emulator serves
+        # it after that answer whichever socket it read first (sim/control.py, after_seq).
+        self.observed_seq = None
 
     def start(self, remote: tuple[str, int], timeout_s: float) -> "Emulation":
         """Start the emulated KRC sending to ``remote`` (the link's address); UserError when it cannot."""
@@ -84,7 +88,7 @@ class Emulation:
         from sim.control import EmulatorControl
 
         # A busy host can keep the emulator's loop from the channel for a while.
-        return EmulatorControl(*self.process.control_address, timeout_s=5.0)
+        return EmulatorControl(*self.process.control_address, timeout_s=5.0, after_seq=self.observed_seq)
 
     def push_hand(self, app, force_n) -> None:
         """The panel's draggable hand: push the plate's handle (teach mode only)."""

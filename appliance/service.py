@@ -143,6 +143,8 @@ class Appliance:
                 rt_priority=self.rt_priority,
             ).start(timeout_s)
             self.client = self.link.client()
+            if self.hold_clock:  # control requests are served after the FRI answer the appliance last saw
+                self.emulation.observed_seq = self.client.answered_krc_seq
             self._wrist = self._wrist_frames()
             self.recorder = Recorder(self.data_dir, self.store, compensator=self._compensator(),
                                      cycle_s=robot.cycle_ms / 1000.0)

@@ -8,8 +8,18 @@ One request datagram, one reply datagram:
     reply    {"id": 7, "ok": true, "result": null}
     error    {"id": 7, "ok": false, "error": "message naming the problem"}
 
-Operations (served by sim/emulator.py): ping, push, clear_push, truth,
-set_fault, set_power, stats, shutdown.
+Operations (served by sim/emulator.py): ping, push, clear_push, hand_set,
+hand_programme, hand_state, truth, set_fault, set_power, stats, shutdown,
+and the planing ops of sim/planing_emulation.py (PLANING_OPS).
+
+Ordered after an FRI answer (lockstep): a request may carry ``"after_seq":
+k``, the sendSeqCount of the last measurement its sender's FRI link
+answered. The request and that answer travel on different sockets, so
+either may reach the emulator first; the server holds such a request (and
+the same client's later ones) until the emulator says measurement k has
+been answered (``poll``'s ``ready``), so it is served at the same point of
+the emulator's cycle whichever came first. ``EmulatorControl(after_seq=...)``
+adds the tag to every request.
 
 ``ControlServer`` never blocks: the emulator's cycle loop polls it between
 FRI datagrams, so the channel needs no thread and no lock. A request the
@@ -22,6 +32,7 @@ from __future__ import annotations
 import json
 import socket
 import time
+from collections import deque
 from typing import Any, Callable
 
 LOOPBACK = "127.0.0.1"
@@ -55,6 +66,8 @@ class ControlServer:
         self.bad_requests = 0
         self.repeated_requests = 0
         self._last_reply: dict = {}  # client address -> (request id, reply bytes)
+        self._pending: deque = deque()  # [address, request id, datagram, held] received, not served yet
+        self.held_requests = 0  # requests that had to wait for their FRI answer (after_seq)
 
     @property
     def address(self) -> tuple[str, int]:
@@ -63,30 +76,65 @@ class ControlServer:
     def fileno(self) -> int:
         return self.sock.fileno()
 
-    def poll(self, handler: Handler) -> int:
-        """Serve every waiting request with ``handler``; returns how many."""
+    def poll(self, handler: Handler, ready: Callable[[int], bool] | None = None) -> int:
+        """Serve every waiting request with ``handler``; returns how many were served.
+
+        ``ready(k)``: whether a request carrying ``"after_seq": k`` may be served now (module
+        docstring); until then it waits, and so do its client's later requests. None: serve all."""
+        self._receive()
+        if not self._pending:  # the usual case, every lockstep cycle: nothing more to allocate
+            return 0
         n = 0
-        while True:
-            try:
-                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
-            except (BlockingIOError, InterruptedError):
-                return n
-            except OSError:
-                return n
-            n += 1
-            self.requests += 1
-            rid = _request_id(data)
-            last = self._last_reply.get(addr)
-            if rid is not None and last is not None and last[0] == rid:
-                self.repeated_requests += 1
-                self._send(addr, last[1])
+        waiting = set()  # clients whose oldest pending request waits for its FRI answer
+        kept = deque()
+        while self._pending:
+            item = self._pending.popleft()
+            addr, rid, data = item[:3]
+            if addr in waiting:
+                kept.append(item)
                 continue
+            after = _after_seq(data) if ready is not None else None
+            if after is not None and not ready(after):
+                if not item[3]:  # counted once, however often it is looked at
+                    item[3] = True
+                    self.held_requests += 1
+                waiting.add(addr)
+                kept.append(item)
+                continue
+            n += 1
             reply = json.dumps(self._serve(data, handler)).encode()
             if rid is not None:
                 if len(self._last_reply) > 256:  # clients come and go: forget the oldest
                     self._last_reply.pop(next(iter(self._last_reply)))
                 self._last_reply[addr] = (rid, reply)
             self._send(addr, reply)
+        self._pending = kept
+        return n
+
+    def _receive(self) -> None:
+        """Take every datagram waiting on the socket into the pending queue (a request the client
+        sent again is answered with the reply it already got, or dropped while it still waits)."""
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            self.requests += 1
+            rid = _request_id(data)
+            if rid is not None:
+                last = self._last_reply.get(addr)
+                if last is not None and last[0] == rid:
+                    self.repeated_requests += 1
+                    self._send(addr, last[1])
+                    continue
+                if any(item[0] == addr and item[1] == rid for item in self._pending):
+                    self.repeated_requests += 1
+                    continue
+            if len(self._pending) >= 256:  # a client flooding requests that never become ready
+                self._pending.popleft()
+            self._pending.append([addr, rid, data, False])
 
     def _serve(self, data: bytes, handler: Handler) -> dict:
         try:
@@ -98,6 +146,11 @@ class ControlServer:
             self.bad_requests += 1
             return {"id": None, "ok": False, "error": 'request must be a JSON object with a string "op"'}
         rid = request.get("id")
+        if "after_seq" in request:
+            after = request.pop("after_seq")
+            if not _is_seq(after):
+                self.bad_requests += 1
+                return {"id": rid, "ok": False, "error": f"after_seq must be an integer 0..65535, got {after!r}"}
         try:
             return {"id": rid, "ok": True, "result": handler(request)}
         except (ControlRequestError, ValueError, KeyError, TypeError) as exc:
@@ -125,10 +178,28 @@ def _request_id(data: bytes):
     return rid if isinstance(rid, int) and not isinstance(rid, bool) else None
 
 
-class EmulatorControl:
-    """Client of an emulator's control channel (loopback only)."""
+def _is_seq(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 0xFFFF
 
-    def __init__(self, host: str = LOOPBACK, port: int = DEFAULT_CONTROL_PORT, timeout_s: float = 1.0, retries: int = 2):
+
+def _after_seq(data: bytes) -> int | None:
+    """The valid ``after_seq`` of a request datagram, or None (a bad one is refused when served)."""
+    try:
+        request = json.loads(data)
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    after = request.get("after_seq") if isinstance(request, dict) else None
+    return after if _is_seq(after) else None
+
+
+class EmulatorControl:
+    """Client of an emulator's control channel (loopback only).
+
+    ``after_seq``: a callable giving the sendSeqCount of the last measurement this process's
+    FRI link answered (None before the first); every request then carries it (module docstring)."""
+
+    def __init__(self, host: str = LOOPBACK, port: int = DEFAULT_CONTROL_PORT, timeout_s: float = 1.0, retries: int = 2,
+                 after_seq: Callable[[], int | None] | None = None):
         if host not in (LOOPBACK, "localhost"):
             raise EmulatorControlError(f"the emulator control channel is loopback only, not {host!r}")
         self.address = (LOOPBACK, int(port))
@@ -137,12 +208,17 @@ class EmulatorControl:
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind((LOOPBACK, 0))
         self._next_id = 0
+        self.after_seq = after_seq
 
     def call(self, op: str, **args) -> Any:
         """Send one request and return its result; raises EmulatorControlError."""
         self._next_id += 1
         rid = self._next_id
-        payload = json.dumps({"id": rid, "op": op, **args}).encode()
+        request = {"id": rid, "op": op, **args}
+        after = self.after_seq() if self.after_seq is not None else None
+        if after is not None:
+            request["after_seq"] = int(after)
+        payload = json.dumps(request).encode()
         for _ in range(self.retries + 1):
             self._sock.sendto(payload, self.address)
             deadline = time.monotonic() + self.timeout_s

@@ -294,6 +294,13 @@ class Emulator:
         self.wall_time_s = 0.0
         self.hand = None  # sim.demonstrator.EmulatedHand, made on the first hand_set
 
+    def _answered_through(self, seq: int) -> bool:
+        """Whether a control request sent after its FRI link answered measurement ``seq`` may be
+        served (sim/control.py, after_seq): in lockstep once that answer has arrived, so the
+        request finds the emulator at the same point of its cycle whichever socket it came on
+        first; in real time at once (timing-dependent by nature)."""
+        return not self.config.lockstep or self.krc.answered_through(seq)
+
     def _ft_clock_s(self) -> float:
         return self._sent_sim_s if self.config.lockstep else self.krc.sim_time_s
 
@@ -411,7 +418,7 @@ class Emulator:
                     # the next step, like one that came a moment later (see _run_lockstep).
                     return
             if len(readable) > 1 or (readable and readable[0] is not self.fri_sock):
-                self.control.poll(self._handle_control)
+                self.control.poll(self._handle_control, self._answered_through)
 
     # ----- loops -----------------------------------------------------------
 
@@ -521,11 +528,14 @@ class Emulator:
             wire = self._advance()
             if control is not None:
                 # Control requests are served only here and while waiting for the answer,
-                # i.e. after the step: a request sent while the link holds the clock finds
-                # the same state whenever it arrives (never between an answer and the next
-                # step). A prompt answer returns before select() sees the control socket:
-                # one non-blocking recvfrom per cycle, so requests never wait.
-                control.poll(self._handle_control)
+                # i.e. after the step, never between an answer and the next step. One that
+                # names the last measurement its link answered (after_seq, sim/control.py)
+                # waits until that answer is in: the answer and the request come on different
+                # sockets, so either may be read first, and the request is then served here,
+                # in the cycle after that answer, whichever it was. A prompt answer returns
+                # before select() sees the control socket: one non-blocking recvfrom per
+                # cycle, so requests never wait.
+                control.poll(self._handle_control, self._answered_through)
             self._spin_for_answer(seq, now + spin)
             if not krc.answered(seq) and not self._wait_for_answer(sent, seq, now, stop):
                 if stop():

@@ -46,6 +46,7 @@ from drivers.fri.codec import (
     new_command,
     new_measurement,
     next_seq,
+    seq_reached,
 )
 from drivers.fri.handshake import KrlHandshake
 from sim.krc_quality import LinkQualityGrader, QualityConfig
@@ -284,6 +285,10 @@ class Krc:
     def answered(self, seq: int) -> bool:
         """Whether a command reflecting measurement ``seq`` arrived (the newest answered one)."""
         return self._answered_seq == seq
+
+    def answered_through(self, seq: int) -> bool:
+        """Whether measurement ``seq`` or a later one has been answered (across the u16 wrap)."""
+        return self._answered_seq >= 0 and seq_reached(self._answered_seq, seq)
 
     def on_datagram(self, data, now_s: float) -> bool:
         """One received datagram; False (and counted) if it is not a valid command."""

@@ -247,6 +247,12 @@ class LinkClient:
         """True when the link answers only the cycles this client grants (module docstring)."""
         return bool(self._status_ring.records[0]["gate_held"])
 
+    def answered_krc_seq(self) -> int | None:
+        """The sendSeqCount of the last measurement the link answered (None before the first):
+        what the emulator's control channel orders a request after (sim/control.py, after_seq)."""
+        seq = int(self._status_ring.records[0]["answered_krc_seq"])
+        return seq if seq >= 0 else None
+
     @property
     def cycle_s(self) -> float:
         """The KRC's cycle (s) as its measurements state it (1 ms before the first one)."""

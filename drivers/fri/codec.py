@@ -201,6 +201,12 @@ def next_seq(seq: int) -> int:
     return (seq + 1) % SEQ_MODULUS
 
 
+def seq_reached(newest: int, seq: int) -> bool:
+    """Whether the u16 counter ``newest`` is ``seq`` or later, across the wrap (``seq`` counts as
+    earlier when it lies less than half the modulus behind)."""
+    return (int(newest) - int(seq)) % SEQ_MODULUS < SEQ_MODULUS // 2
+
+
 def new_measurement() -> np.ndarray:
     """A zeroed 0-d measurement record with a valid header."""
     rec = np.zeros((), MSR_DTYPE)

@@ -256,6 +256,7 @@ class FriLink:
         self.power = 0
         self.last_latency_s = 0.0
         self.lockstep_fault = ""  # lockstep: why a cycle could not be computed as it must (reported, not hidden)
+        self.answered_krc_seq = -1  # sendSeqCount of the last measurement answered (-1: none yet)
 
     # -- setup -----------------------------------------------------------
     def _open_socket(self, config: LinkConfig) -> socket.socket:
@@ -501,6 +502,7 @@ class FriLink:
             self._sock.sendto(self._tx, addr)
         except OSError:
             self.stats.count(Counter.SEND_ERRORS)
+        self.answered_krc_seq = krc_seq
         if stamp_real:
             latency = time.time() - stamp_real
         else:

@@ -151,6 +151,7 @@ class _LinkLoop:
             s["controller"] = "{}:{}".format(*link.peer.locked).encode()
         s["krc_clock_s"] = link.krc_clock_s
         s["krc_cycle_s"] = link.krc_cycle_s
+        s["answered_krc_seq"] = link.answered_krc_seq
         if link.lockstep_fault != self._fault_reported:  # rare: strings only on change
             self._fault_reported = link.lockstep_fault
             s["lockstep_fault"] = link.lockstep_fault.encode()[:160]
@@ -203,6 +204,7 @@ def _link_process_main(config: LinkConfig, handle: LinkHandle, rt_priority: int 
     status["port"] = link.address[1]
     loop = _LinkLoop(link, control, status)
     status["gate_held"] = loop.held
+    status["answered_krc_seq"] = -1
     loop._update_status()
     # Nothing in the cycle builds reference cycles; a collection would only add jitter.
     gc.collect()

@@ -85,6 +85,7 @@ STATUS_DTYPE = np.dtype(
         ("krc_clock_s", "<f8"),  # the link's KRC clock: cycles counted times the KRC's cycle (s)
         ("krc_cycle_s", "<f8"),  # the KRC's cycle as its last measurement states it (s)
         ("lockstep_fault", "S160"),  # lockstep: why a cycle could not be computed as it must
+        ("answered_krc_seq", "<i4"),  # sendSeqCount of the last measurement answered (-1: none yet)
         ("ft_connected", "u1"),  # 1 when the configured F/T sensor answered at start
         ("ft_serial", "S16"),
         ("ft_error", "S160"),  # why the F/T sensor is not polled

@@ -1,5 +1,6 @@
 """The emulator over real loopback UDP, against a minimal FRI remote written here."""
 import socket
+import threading
 import time
 
 import numpy as np
@@ -262,6 +263,37 @@ def test_lockstep_waits_for_the_answer_however_long_it_takes(remote):
     finally:
         emu.stop()
     assert emu.final_stats["lockstep_timeouts"] == 0 and emu.final_stats["link"]["miss_counter"] == 0
+
+
+def test_lockstep_serves_a_request_after_the_answer_it_names_whichever_socket_came_first(remote):
+    """A link holding the clock answers measurement k, then its appliance asks the control channel
+    (after_seq=k). Answer and request travel on different sockets, so the request may be read
+    first; it is then held until the answer is in and served at the same point of the cycle as
+    one that came after the answer: the state one cycle past measurement k+1."""
+    emu = start_emulator(remote, lockstep=True)
+    served_at = {}
+    try:
+        for overtakes in (True, False, True):
+            msr = decode_measurement(remote.sock.recv(4096))  # measurement k, not answered yet
+            k, t_k = int(msr["send_seq"]), float(msr["timestamp"])
+            control = EmulatorControl(port=emu.control_address[1], timeout_s=5.0, after_seq=lambda: k)
+            reply = {}
+            asking = threading.Thread(target=lambda: reply.update(control.truth()))
+            if overtakes:
+                asking.start()
+                asking.join(0.3)
+                assert asking.is_alive()  # held: its answer has not come yet
+                remote.sock.sendto(remote.answer(msr), emu.fri_address)
+            else:
+                remote.sock.sendto(remote.answer(msr), emu.fri_address)
+                asking.start()
+            asking.join(5.0)
+            control.close()
+            served_at.setdefault(overtakes, []).append(round(reply["sim_time_s"] - t_k, 6))
+            remote.answer_one()  # measurement k+1 (the emulator waits for it while we look)
+    finally:
+        emu.stop()
+    assert served_at[True] == [0.002, 0.002] and served_at[False] == [0.002]
 
 
 def test_lockstep_sends_again_a_measurement_nobody_received():
