@@ -68,7 +68,9 @@ from sim.planing import preset
 from sim.planing_emulation import PlaningControl
 
 STROKE_STIFFNESS = (4000.0, 4000.0, 0.0, 200.0, 200.0, 200.0)  # N/m x3, Nm/rad x3: z (normal) force-controlled
-APPROACH_SPEED_M_S = 0.15
+# Free space above the board: peak 0.3 m/s (half the link's limit), so the return to the start
+# of a 30 cm stroke takes 1.9 s, not 3.8 s (it was half of every stroke's time).
+APPROACH_SPEED_M_S = 0.3
 MIN_MOVE_S = 0.4
 JAM_SETTLE_S = 0.3  # after a force stop: the cut ended, the robot stays stopped this long before the reset
 _SNAPSHOT = re.compile(r"board-after-(\d+)\.npz$")
@@ -179,6 +181,7 @@ class EmulatorStrokeRunner(StrokeRunner):
                 "clock_held": bool(self.app.client.clock_held), "cycle_ms": config.robot.cycle_ms,
                 "scene": config.emulator.scene, "sensor_calibration": config.sensor.calibration,
                 "stiffness": list(self.stiffness), "approach_height_m": self.approach_height_m,
+                "approach_speed_m_s": APPROACH_SPEED_M_S,
                 "seat_depth_m": self.seat_depth_m, "lift_height_m": self.lift_height_m}
 
     # --- the board's snapshots ----------------------------------------------------------
@@ -304,9 +307,11 @@ class EmulatorStrokeRunner(StrokeRunner):
         above[:3, 3] += self.approach_height_m * up
         here = self.motion.measured_pose()
         if np.linalg.norm(here[:3, 3] - above[:3, 3]) > 0.002:
-            high = here.copy()
-            high[:3, 3] += max(0.0, float((above[:3, 3] - here[:3, 3]) @ up)) * up
-            self._move(high, "the approach height")
+            rise = max(0.0, float((above[:3, 3] - here[:3, 3]) @ up))
+            if rise > 0.001:  # after the lift the plane is already higher: no move of min_move_s for nothing
+                high = here.copy()
+                high[:3, 3] += rise * up
+                self._move(high, "the approach height")
             self._move(above, "above the stroke's start")
         seated = target.copy()
         seated[:3, 3] -= (self._height_above_board_m(target[:3, 3], board_state) + self.seat_depth_m) * up

@@ -1,6 +1,8 @@
 """The same lockstep session twice over the real FRI/CAN path, once with the host loaded by a CPU burner:
-`appliance improve` (scripted demonstration + 3 IP / 3 EXP / 3 UP strokes per phase) gives identical chips
-weights and identical policy weights after every update, because the appliance holds the lockstep clock."""
+`appliance improve` (scripted demonstration + 3 IP / 3 EXP / 3 UP strokes per phase, board B: the
+shortest demonstration and strokes) gives identical chips weights and identical policy weights after
+every update, because the appliance holds the lockstep clock. The slow variant (make soak) runs the
+README's full board-A session twice and compares the Table 3.1 rows."""
 import json
 import subprocess
 import sys
@@ -15,10 +17,10 @@ ROOT = Path(__file__).resolve().parents[2]
 COUNTS = ["--strokes-ip", "3", "--strokes-exp", "3", "--strokes-up", "3"]
 
 
-def improve(data_dir: Path, config: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "appliance.cli", "improve", "--board", "B", "--auto-scale", "--seed", "0",
-                           "--data-dir", str(data_dir), "--config", str(config), *COUNTS],
-                          capture_output=True, text=True, cwd=ROOT, timeout=1500)
+def improve(data_dir: Path, config: Path, board: str = "B", counts=COUNTS, timeout_s: float = 1500.0):
+    return subprocess.run([sys.executable, "-m", "appliance.cli", "improve", "--board", board, "--auto-scale", "--seed", "0",
+                           "--data-dir", str(data_dir), "--config", str(config), *counts],
+                          capture_output=True, text=True, cwd=ROOT, timeout=timeout_s)
 
 
 def outcome(data_dir: Path) -> dict:
@@ -68,3 +70,16 @@ def test_the_same_lockstep_session_twice_one_under_a_cpu_burner_gives_identical_
     assert record["seed"] == 0 and record["board"] == "B" and record["clock_held"] is True
     assert len(record["demonstration"]["sha256"]) == 64 and record["versions"]["mujoco"]
     assert record["settings"]["strokes_ip"] == 3
+
+
+@pytest.mark.slow
+def test_two_full_board_a_sessions_of_the_same_seed_give_identical_table_rows(tmp_path, free_ports_toml):
+    """The README's `appliance improve --board A --auto-scale` (70 strokes), twice: identical rows."""
+    runs = {}
+    for name in ("first", "second"):
+        done = improve(tmp_path / name, free_ports_toml, board="A", counts=[], timeout_s=4 * 3600.0)
+        assert done.returncode == 0, done.stderr[-3000:]
+        runs[name] = outcome(tmp_path / name)
+    a, b = runs["first"], runs["second"]
+    assert len(a["chips_g"]) == 70 and a["chips_g"] == b["chips_g"]
+    assert a["updates"] == b["updates"] and a["row"] == b["row"]
