@@ -7,6 +7,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -14,28 +15,32 @@ from appliance.service import Appliance
 from recorder.reader import load_episode
 
 
-def test_30_s_of_emulated_teaching_at_1_khz_every_cycle_every_channel(tmp_path, free_ports_config):
+@pytest.mark.parametrize("seconds", [pytest.param(30, marks=pytest.mark.slow), 6])
+def test_emulated_teaching_at_1_khz_every_cycle_every_channel(tmp_path, free_ports_config, seconds):
+    """``seconds`` of teaching (controller time), recorded without a lost cycle; the 30 s run
+    (the original figure) is in ``make soak``, the default suite records 6 s."""
+    cycles = seconds * 1000
     with Appliance(free_ports_config, tmp_path, lockstep=True) as app:
         app.set_mode("hold")
         app.wait_connected(30)
         app.tare()
         app.set_mode("teach")
         control = app.emulator_control()
-        app.start_recording("thirty seconds", "planing", "A", metadata={"operator": "test"})
+        app.start_recording(f"{seconds} seconds", "planing", "A", metadata={"operator": "test"})
         start_cycle = app.client.status().cycles
         pushes = [[0, 12, 0], [0, -12, 0], [8, 0, 0], [-8, 0, 0]]
         i = 0
-        while app.client.status().cycles - start_cycle < 30_000:
+        while app.client.status().cycles - start_cycle < cycles:
             control.push("handle", pushes[i % 4], [0, 0, 0])
             i += 1
             time.sleep(0.5)
         control.clear_push()
         info = app.stop_recording()
     ep = load_episode(info.path)
-    assert len(ep.cycle) >= 30_000
+    assert len(ep.cycle) >= cycles
     assert np.all(np.diff(ep.cycle) == 1), "cycles missing"
     sim_duration = (ep.cycle[-1] - ep.cycle[0] + 1) * 0.001
-    assert sim_duration >= 30.0
+    assert sim_duration >= seconds
     assert np.ptp(ep.position_m, axis=0).max() > 0.02  # the pushes moved the arm
     assert ep.metadata["episode"]["operator"] == "test" and ep.metadata["episode"]["board"] == "A"
     with open(info.path, "rb") as f:
