@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from appliance.sqlite_transaction import execute_committed, query
 from appliance.store import DATABASE_NAME, SessionStore, utc_now
 
 TRIAL_SCHEMA_VERSION = 1
@@ -160,20 +161,10 @@ class TrialStore:
         self.close()
 
     def _write(self, sql: str, params=()) -> sqlite3.Cursor:
-        with self._lock:
-            try:
-                self._conn.execute("BEGIN IMMEDIATE")
-                cursor = self._conn.execute(sql, tuple(params))
-                self._conn.execute("COMMIT")
-                return cursor
-            except sqlite3.Error as error:
-                if self._conn.in_transaction:
-                    self._conn.execute("ROLLBACK")
-                raise TrialStoreError(f"trial store: {error}") from error
+        return execute_committed(self._conn, self._lock, sql, params, TrialStoreError, "trial store")
 
     def _read(self, sql: str, params=()) -> list[sqlite3.Row]:
-        with self._lock:
-            return self._conn.execute(sql, tuple(params)).fetchall()
+        return query(self._conn, self._lock, sql, params)
 
     # --- trials --------------------------------------------------------------
     def create_trial(self, kind: str, task: str, settings: dict) -> TrialRun:
