@@ -40,20 +40,18 @@ cycle at lift-off, while the plane is in the air.
 """
 from __future__ import annotations
 
-import ast
-import dataclasses
 import enum
-import io
-import math
-import os
-import tempfile
 import threading
 from pathlib import Path
 
 import numpy as np
 
+from sim.board_placement import BoardPlacement
+from sim.board_surface_file import board_surface_bytes, load_board_surface, save_board_surface, write_atomically
 from sim.planing import (Board, EmulatedScale, PlaningInputError, PlaningStroke, StrokeResult, begin_stroke,
                          make_board, preset)
+from sim.planing_control import PlaningControl
+from sim.planing_errors import PlaningEmulationError
 
 TOUCH_FORCE_N = 0.5
 LIFT_FORCE_N = 0.5
@@ -88,46 +86,11 @@ NORMAL_FORCE_LAG_S = 0.010
 NORMAL_FORCE_RELAXATION_M = 0.008
 
 
-class PlaningEmulationError(ValueError):
-    """A planing request the emulator cannot serve (no board in the scene, bad argument); names the problem."""
-
-
 class StrokeState(enum.Enum):
     IDLE = "idle"  # no stroke armed
     ARMED = "armed"  # waiting for the sole to touch the board
     CUTTING = "cutting"  # the sole is on the board: the model runs every cycle
     FINISHED = "finished"  # evaluated; the chips are on the scale
-
-
-@dataclasses.dataclass(frozen=True)
-class BoardPlacement:
-    """Where the bench board lies in the world (base) frame: metres, unit vectors."""
-
-    centre_m: tuple[float, float, float]  # centre of the top face
-    along_axis: tuple[float, float, float]  # the grain, forward
-    across_axis: tuple[float, float, float]
-    up_axis: tuple[float, float, float]  # out of the top face
-    length_m: float
-    width_m: float
-
-    @classmethod
-    def from_physics(cls, physics) -> "BoardPlacement":
-        """The placement of the geom "board" of an ArmPhysics scene; PlaningEmulationError without one."""
-        import mujoco
-
-        model, data = physics.model, physics.data
-        geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "board")
-        if geom < 0:
-            raise PlaningEmulationError("this scene has no board (geom 'board'): use the planing scene")
-        size = model.geom_size[geom]
-        axes = data.geom_xmat[geom].reshape(3, 3)
-        long_ix = 0 if size[0] >= size[1] else 1
-        along, across, up = axes[:, long_ix], axes[:, 1 - long_ix], axes[:, 2]
-        if long_ix == 1:  # keep (along, across, up) right-handed
-            across = -across
-        centre = data.geom_xpos[geom] + size[2] * up
-        return cls(tuple(map(float, centre)), tuple(map(float, along)), tuple(map(float, across)),
-                   tuple(map(float, up)), float(2 * size[long_ix]), float(2 * size[1 - long_ix]))
 
 
 def stroke_result_summary(result: StrokeResult) -> dict:
@@ -215,7 +178,7 @@ class PlaningEmulation:
             if self._writer is not None:
                 self._writer.join()
             data = board_surface_bytes(board)
-            self._writer = threading.Thread(target=_write_atomically, args=(self.clamped_state_path, data),
+            self._writer = threading.Thread(target=write_atomically, args=(self.clamped_state_path, data),
                                             name="board-state-writer", daemon=True)
             self._writer.start()
         self.begin(*self.clamped)
@@ -471,44 +434,6 @@ def _int_arg(name: str, value) -> int:
     return int(value)
 
 
-def board_surface_bytes(board: Board) -> bytes:
-    """The board's surface, stroke count and stroke generator as .npz bytes."""
-    buffer = io.BytesIO()
-    np.savez(buffer, surface_mm=board.surface_mm, strokes_cut=board.strokes_cut, board=board.name,
-             seed=board.seed, stroke_rng=np.array(str(board.stroke_rng.bit_generator.state)))
-    return buffer.getvalue()
-
-
-def _write_atomically(path: str | os.PathLike, data: bytes) -> None:
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=target.parent, suffix=".npz")
-    with os.fdopen(handle, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(temporary, target)
-
-
-def save_board_surface(board: Board, path: str | os.PathLike) -> None:
-    """Write the board's surface and stroke count to ``path`` (.npz) atomically (fsynced)."""
-    _write_atomically(path, board_surface_bytes(board))
-
-
-def load_board_surface(board: Board, path: str | os.PathLike) -> None:
-    """Restore a surface saved by ``save_board_surface`` into ``board`` (same preset and seed)."""
-    with np.load(path) as state:
-        if str(state["board"]) != board.name or int(state["seed"]) != board.seed:
-            raise PlaningEmulationError(f"{path} holds board {state['board']} seed {int(state['seed'])}, "
-                                        f"not board {board.name} seed {board.seed}")
-        surface = np.array(state["surface_mm"], dtype=float)
-        if surface.shape != board.surface_mm.shape:
-            raise PlaningEmulationError(f"{path}: surface shape {surface.shape} differs from the board's")
-        board.surface_mm = surface
-        board.strokes_cut = int(state["strokes_cut"])
-        board.stroke_rng.bit_generator.state = ast.literal_eval(str(state["stroke_rng"]))
-
-
 def handle_planing_request(emulation: PlaningEmulation, op: str, req: dict):
     """Serve one planing op of the emulator's control channel; returns the JSON result."""
     if op == "planing_begin":
@@ -534,31 +459,9 @@ def handle_planing_request(emulation: PlaningEmulation, op: str, req: dict):
 PLANING_OPS = ("planing_begin", "planing_end", "scale_read", "board_state", "board_save")
 
 
-class PlaningControl:
-    """Client side of the planing ops, over a sim.control.EmulatorControl."""
-
-    def __init__(self, control) -> None:
-        self.control = control
-
-    def begin(self, board: str, seed: int = 0, **options) -> dict:
-        """Arm a stroke (options: stroke_seed, blade_projection_mm, lane_across_m, fresh_board, state_path)."""
-        return self.control.call("planing_begin", board=board, seed=int(seed), **options)
-
-    def end(self) -> dict:
-        """End the stroke (if still going) and return its result summary (chips_mass_g, outcome, ...)."""
-        return self.control.call("planing_end")
-
-    def scale_read_g(self) -> float:
-        return float(self.control.call("scale_read"))
-
-    def board_state(self, board: str | None = None, seed: int | None = None) -> dict:
-        args = {} if board is None else {"board": board, "seed": int(seed or 0)}
-        return self.control.call("board_state", **args)
-
-    def save_board(self, path: str) -> str:
-        return self.control.call("board_save", path=str(path))
-
-
+# BoardPlacement, PlaningControl, PlaningEmulationError and the board surface files have their own
+# modules (sim/board_placement.py, planing_control.py, planing_errors.py, board_surface_file.py);
+# their users import them from here as before.
 __all__ = ["BoardPlacement", "PLANING_OPS", "PlaningControl", "PlaningEmulation", "PlaningEmulationError",
            "PlaningInputError", "StrokeState", "handle_planing_request", "load_board_surface",
            "save_board_surface", "stroke_result_summary"]
