@@ -37,7 +37,10 @@ def choose(page, label: str, option: str) -> None:
     box.wait_for(state="visible")
     if box.input_value() == option:
         return
-    click(box)
+    # Viser's dropdown is a searchable Mantine Select: it opens on focus; a dispatched click alone
+    # does not open it. Blur first so that the focus event fires even when it still has the focus.
+    box.evaluate("input => input.blur()")
+    box.focus()
     click(page.get_by_role("option", name=option, exact=True))
 
 

@@ -30,3 +30,55 @@ def start_appliance(data_dir, lockstep: bool = False):
     from appliance.service import Appliance
 
     return bring_up(Appliance(appliance_config(), data_dir, lockstep=lockstep))
+
+
+def serve_process(tmp_path, lockstep: bool = False):
+    """`appliance serve` (emulator default, every port free, data dir ``tmp_path``/data) as its own
+    process group, its output in ``tmp_path``/serve.log. Returns (process, log path, panel URL) once
+    it says the robot holds. Stop it with ``stop_serve``."""
+    import os
+    import re
+    import signal
+    import subprocess
+    import sys
+
+    from tests.support.browser import wait_until
+
+    config = tmp_path / "appliance.toml"
+    config.write_text("[robot]\nlisten_port = 0\n[emulator]\ncontrol_port = 0\n[panel]\nport = 0\n")
+    log = tmp_path / "serve.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "appliance", "--config", str(config), "--data-dir", str(tmp_path / "data"), "serve"]
+            + (["--lockstep"] if lockstep else []),
+            stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+            # Ctrl-C must reach it even when pytest runs in the background (where SIGINT is ignored,
+            # and an ignored signal stays ignored in the child).
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        )
+    try:
+        assert wait_until(lambda: "robot holding" in log.read_text() or proc.poll() is not None, 120.0), log.read_text()
+        found = re.search(r"panel at (http://\S+/)", log.read_text())
+        assert found and proc.poll() is None, log.read_text()
+    except BaseException:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        raise
+    return proc, log, found.group(1)
+
+
+def stop_serve(proc, timeout_s: float = 60.0) -> None:
+    """Ctrl-C to the process group of ``serve_process``'s process; killed when it does not end in time."""
+    import os
+    import signal
+    import subprocess
+
+    if proc.poll() is not None:
+        return
+    os.killpg(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        raise

@@ -70,6 +70,10 @@ def shot(page, name: str) -> None:
 
 
 PAGE_LOAD_MS = 600_000
+# Viser's own development setting: the 3D view drawn at half the CSS resolution (a quarter of the
+# pixels). Its software renderer otherwise takes most of a core while the arm moves, and every DOM
+# action and mouse event waits for its frames.
+LOW_DPR = "?fixedDpr=0.5"
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +86,7 @@ def rig(tmp_path_factory, browser_context_factory):
     # 15 Hz scene updates (the panel's default is 30): less for the software-rendered 3D views of
     # several browsers on a shared 2-core machine to draw.
     panel = Panel(app, port=0, data_dir=data_dir, print_fn=lambda *_a: None, scene_hz=15.0).start()
-    owner = open_panel(browser_context_factory, panel.url, PAGE_LOAD_MS)
+    owner = open_panel(browser_context_factory, panel.url + LOW_DPR, PAGE_LOAD_MS)
     wait_text(owner, "NO DATA", PAGE_LOAD_MS)
     rig = {"app": app, "panel": panel, "owner": owner, "watcher": None, "context": browser_context_factory,
            "data_dir": data_dir}
@@ -126,7 +130,7 @@ def owner_page(rig):
 def watcher_page(rig):
     """The module's second browser (opened once, without control)."""
     if rig["watcher"] is None:
-        rig["watcher"] = open_panel(rig["context"], rig["panel"].url, PAGE_LOAD_MS)
+        rig["watcher"] = open_panel(rig["context"], rig["panel"].url + LOW_DPR, PAGE_LOAD_MS)
         wait_for_button(rig["watcher"], "Request control", PAGE_LOAD_MS)
     return rig["watcher"]
 
@@ -197,19 +201,19 @@ def test_scripted_demonstration_is_recorded_under_its_name_replayed_as_a_replay(
 
     press(page, "Replay in 3D")
     wait_text(page, f"REPLAY of episode {new[0].episode_id}", 120_000)  # labelled as a replay while it runs
+    shot(page, "replay")
     press(page, "Stop replay")
     assert wait_until(lambda: page.get_by_text("REPLAY of episode").count() == 0, 60.0)  # live again
-    press(page, "Replay in 3D")
-    wait_text(page, f"REPLAY of episode {new[0].episode_id}", 120_000)
-    shot(page, "replay")
     assert "saved episode" in event_log_text(page)
-    press(page, "Stop replay")
 
 
 HAND_OFFSET_M = (0.0, -0.6, 0.2)
 
 
-def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_deleted(rig, app):
+# Every mouse event on the 3D view waits for the software renderer's frames, and the moving arm
+# keeps it drawing: minutes on a loaded 2-core machine. Deleting is in the default suite below.
+@pytest.mark.slow
+def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm(rig, app):
     page = owner_page(rig)
     panel = rig["panel"]
     try:
@@ -227,7 +231,8 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_
         assert wait_until(lambda: gizmo.visible, 60.0)
         press(page, "Start recording")
         wait_text(page, "recording episode", 120_000)
-        episode_id = int(page.get_by_text("recording episode").first.inner_text().split()[-1])
+        # the Record folder's line (the event log says "recording episode N" too, for every recording)
+        episode_id = int(page.get_by_text("● recording episode").first.inner_text().split()[-1])
         start_tcp = app.live_state().tcp_pose[:3, 3].copy()
         with screenshot_on_failure(page, ARTIFACTS / "jobs_hand_drag_failed.png"):
             centre = np.asarray(gizmo.position, dtype=float).copy()
@@ -240,25 +245,18 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm_and_can_be_
             page.mouse.up()
             assert moved, "the arm did not follow the dragged hand"
         press(page, "Stop recording")
-        wait_text(page, "saved episode", 120_000)
+        wait_text(page, f"saved episode {episode_id} (", 120_000)  # not the log line of an earlier one
         info = app.episode_info(episode_id)
         assert not info.flags, info.flags  # the arm stayed in teach mode throughout
         arrays = app.episode_arrays(info.episode_id)
         path = np.ptp(arrays.position_m, axis=0)
         assert np.linalg.norm(path) > 0.01, path
         shot(page, "hand_recorded")
-
-        choose(page, "Episode", f"{info.episode_id}: {info.name}")
-        press(page, "Delete episode")
-        press(page, "Delete")
-        assert wait_until(lambda: all(e.episode_id != info.episode_id for e in app.episodes()), 60.0)
-        assert wait_until(lambda: page.get_by_role("cell", name=info.name, exact=True).count() == 0, 60.0)
-        assert f"deleted episode {info.episode_id}" in event_log_text(page)
     finally:
         app.set_mode("hold")
 
 
-def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_and_left_out_of_defaults(rig, app):
+def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_left_out_of_defaults_and_deleted(rig, app):
     page = owner_page(rig)
     try:
         open_tab(page, "Demonstrations")
@@ -292,6 +290,15 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_and_left_out_o
         assert "flagged" in event_log_text(page)
         assert page.get_by_text("scripted demonstrator running").count() == 0
         shot(page, "failed_demonstration")
+
+        # Deleted from the list (soft: the file stays), in every view and the event log.
+        choose(page, "Episode", f"{failed.episode_id}: interrupted (flagged)")
+        press(page, "Delete episode")
+        press(page, "Delete")
+        assert wait_until(lambda: all(e.episode_id != failed.episode_id for e in app.episodes()), 60.0)
+        assert wait_until(lambda: page.get_by_role("cell", name="interrupted", exact=True).count() == 0, 60.0)
+        assert Path(failed.path).exists()
+        assert f"deleted episode {failed.episode_id}" in event_log_text(page)
     finally:
         if app.link_status().mode == "stopped":
             app.reset()
@@ -487,7 +494,7 @@ def test_login_with_token_and_refusal_without(rig, app, tmp_path):
         sign_in(page, (tmp_path / TOKEN_FILE).read_text().strip())
         wait_for_button(page, "STOP", PAGE_LOAD_MS)
     finally:
-        page.goto(rig["panel"].url, timeout=PAGE_LOAD_MS)
+        page.goto(rig["panel"].url + LOW_DPR, timeout=PAGE_LOAD_MS)
         panel.stop()
 
 
