@@ -45,17 +45,25 @@ def preview_action(app, action: str, **params) -> MotionPreview:
 
 
 def _calibration_preview(app) -> MotionPreview:
-    from appliance.calibrate import (CalibrationSettings, frame12_to_matrix, plan_orientations,
-                                     rotation_angle_deg)
+    from appliance.calibration_procedure import CalibrationSettings
+    from appliance.motion import rotation_angle_deg
+    from calibration.errors import CalibrationError
+    from calibration.poses import plan_orientations
+    from drivers.fri.codec import frame_to_matrix
 
-    s = CalibrationSettings()
-    T_start = frame12_to_matrix(app.client.status().msr_cart_pos)
+    s = CalibrationSettings()  # what Appliance.calibrate runs
+    T_start = frame_to_matrix(app.client.status().msr_cart_pos)
     R_msr_sensor = app._wrist.T_flange_sensor[:3, :3]
     R_start_sensor = T_start[:3, :3] @ R_msr_sensor
-    planned = plan_orientations(R_start_sensor, s)
+    try:
+        planned = plan_orientations(R_start_sensor, s.pattern, s.tilt_deg, s.poses, s.limits.max_condition_number)
+    except CalibrationError as exc:
+        raise UserError(str(exc)) from None
+    accel_m_s2 = 0.8 * app.client.limits.max_acceleration_m_s2
 
     def move_s(angle_deg: float, distance_m: float) -> float:  # as GuidedMotion._move_once plans them
-        return max(0.5, 1.875 * math.radians(angle_deg) / s.speed_rad_s, 1.875 * distance_m / s.speed_m_s)
+        return max(0.5, 1.875 * math.radians(angle_deg) / s.speed_rad_s, 1.875 * distance_m / s.speed_m_s,
+                   math.sqrt(5.774 * distance_m / accel_m_s2))
 
     dwell_s = s.settle_s + s.samples * app.config.robot.cycle_ms / 1000.0
     duration = 2 * move_s(0.0, s.lift_m) + dwell_s  # lift, measure the start, ... , lower again

@@ -15,7 +15,9 @@ def event_log_text(page) -> str:
 
 
 def wait_text(page, text: str, timeout_ms: int = 60_000) -> None:
-    page.get_by_text(text).first.wait_for(timeout=timeout_ms)
+    """Wait until ``text`` is shown. Only visible matches count: a hidden tab, or the mounted but
+    closed option list of a dropdown, may hold the same text earlier in the page."""
+    page.get_by_text(text).filter(visible=True).first.wait_for(timeout=timeout_ms)
 
 
 def disabled(page, name: str) -> bool:

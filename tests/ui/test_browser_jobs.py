@@ -319,7 +319,8 @@ def test_three_strokes_with_the_chip_dialog_a_watcher_an_estop_and_a_handover(ri
     wait_text(owner, "0 of 70 strokes weighed", 120_000)
     wait_text(watcher, "0 of 70 strokes weighed", 120_000)  # the watcher follows the session
     session_id = app.improvement_sessions()[0].session_id
-    assert disabled(watcher, "Run next stroke") and disabled(watcher, "Teach")
+    # read-only for the watcher (its hidden Robot tab's buttons are not in the page's accessibility tree)
+    assert disabled(watcher, "Run next stroke") and disabled(watcher, "Start session")
 
     def run_stroke(number: int) -> None:
         press(owner, "Run next stroke")
