@@ -23,7 +23,7 @@ from appliance.api import (ChipEntry, MotionPreview, Progress, SessionProgress, 
 from appliance.errors import UserError
 from appliance.events import abort_message
 from appliance.trials.emulator_runner import stroke_points
-from appliance.trials.imitation import demo_arrays_from_episode
+from appliance.trials.imitation import DemonstrationError, demo_arrays_from_episode
 from appliance.trials.planing_session import SCALE_OPERATOR, SESSION_KIND, PlaningSession, SessionSettings
 
 
@@ -122,13 +122,17 @@ class PanelSession:
     # --- what the chip dialog shows beside the entry ------------------------------
     def stroke_profile(self, stroke_index: int):
         """The measured normal force of stroke ``stroke_index`` (0-based): (t_s from its start, newtons),
-        from its recorded episode; None when it has none."""
+        from its recorded episode; None when it has none (no recording, or the plane never pressed on
+        the board: the chip dialog then shows the stroke without a profile, the weight is still asked)."""
         if not 0 <= stroke_index < len(self.session.strokes):
             return None
         episode_id = self.session.strokes[stroke_index].episode_id
         if episode_id is None:
             return None
-        arrays = demo_arrays_from_episode(self.app.episode_arrays(episode_id))
+        try:
+            arrays = demo_arrays_from_episode(self.app.episode_arrays(episode_id))
+        except DemonstrationError:
+            return None
         t = np.asarray(arrays["t_s"], dtype=float)
         return t - t[0], np.asarray(arrays["normal_force_n"], dtype=float)
 

@@ -349,6 +349,8 @@ def build_improve_tab(ctx: ClientContext, tab) -> None:
                                viser.uplot.Series(label="normal force (N)", stroke="red", width=2)),
                               title=f"Stroke {number}: measured normal force (N)", aspect=2.5,
                               scales={"x": {"time": False}})
+            else:
+                gui.add_html("<div>No force profile for this stroke: its recording shows no pressing on the board.</div>")
             if correcting is not None:
                 gui.add_markdown(f"Entered before: **{sig(correcting.grams)} g** (kept in the audit trail).")
             grams = gui.add_text("Chips (g)", "", disabled=not editable, hint="grams, e.g. 0.85")

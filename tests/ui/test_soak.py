@@ -44,6 +44,30 @@ def rss_mb(pid: int) -> float:
     return int(found.group(1)) / 1024.0 if found else 0.0
 
 
+def pss_mb(pid: int) -> float:
+    """Proportional set size of process ``pid`` (MiB: its shared pages divided among their users,
+    so a process tree's figures add up), 0 when it is gone."""
+    try:
+        text = Path(f"/proc/{pid}/smaps_rollup").read_text()
+    except OSError:
+        return 0.0
+    found = re.search(r"^Pss:\s+(\d+) kB", text, re.MULTILINE)
+    return int(found.group(1)) / 1024.0 if found else 0.0
+
+
+def browser_mb() -> float:
+    """The headless Chromium of this test run (every chromium process below this pytest), PSS MiB."""
+    total = 0.0
+    for pid in descendants(os.getpid()):
+        try:
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+        except OSError:
+            continue
+        if b"chromium" in cmdline.split(b"\0")[0]:
+            total += pss_mb(pid)
+    return total
+
+
 def _stat_fields(pid: int) -> list[str] | None:
     try:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
@@ -85,7 +109,7 @@ class MemoryLog(threading.Thread):
     def __init__(self, pid: int):
         super().__init__(daemon=True, name="soak-memory")
         self.pid = pid
-        self.samples: list[tuple[float, float, float]] = []  # (s since start, main MiB, all descendants MiB)
+        self.samples: list[tuple[float, float, float, float]] = []  # (s, main, all descendants, browser) MiB
         self.per_process: dict[str, list[tuple[float, float]]] = {}  # role -> (s since start, MiB)
         self.stop = threading.Event()
         self.t0 = time.monotonic()
@@ -101,7 +125,7 @@ class MemoryLog(threading.Thread):
             mb = rss_mb(pid)
             kids += mb
             self.per_process.setdefault(f"{name} ({pid})", []).append((now, mb))
-        self.samples.append((now, main, kids))
+        self.samples.append((now, main, kids, browser_mb()))
 
     def run(self) -> None:
         self.sample()
@@ -148,7 +172,7 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
     memory = MemoryLog(proc.pid)
-    strokes = refused = sessions = 0
+    strokes = refused = sessions = pages_open_at = 0
     owner = None
     try:
         assert wait_until(lambda: "robot holding" in log.read_text() or proc.poll() is not None, 120.0), log.read_text()
@@ -161,6 +185,8 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
         take_control(owner)
         watcher = open_panel(browser_context_factory, url, PAGE_LOAD_MS)
         wait_for_button(watcher, "Request control", PAGE_LOAD_MS)
+        memory.sample()  # both pages loaded: the browser's starting figure
+        pages_open_at = len(memory.samples) - 1
         open_tab(owner, "Demonstrations")
         fill_text(owner, "Name", "soak demonstration")
         press(owner, "Run scripted demonstrator")
@@ -205,20 +231,23 @@ def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_fa
     output = log.read_text()
     samples = np.array(memory.samples)
     minutes = samples[:, 0] / 60.0
-    main, kids = samples[:, 1], samples[:, 2]
+    main, kids, chromium = samples[:, 1], samples[:, 2], samples[:, 3]
     half = minutes >= minutes[-1] / 2
     slope_mb_per_min = float(np.polyfit(minutes[half], main[half], 1)[0]) if half.sum() >= 3 else float("nan")
     print(f"SOAK minutes {minutes[-1]:.1f} strokes {strokes} refused {refused} sessions {sessions}")
     print(f"SOAK appliance_rss_mb first {main[0]:.1f} max {main.max():.1f} last {main[-1]:.1f} "
           f"second_half_slope {slope_mb_per_min:.3f} MB/min")
     print(f"SOAK children_rss_mb first {kids[0]:.1f} max {kids.max():.1f} last {kids[-1]:.1f}")
+    print(f"SOAK browser_pss_mb pages_loaded {chromium[pages_open_at]:.1f} max {chromium.max():.1f} "
+          f"last {chromium[-1]:.1f}")
     for name, series in memory.per_process.items():
         mb = [m for _t, m in series]
         print(f"SOAK process {name.replace(' ', '_')} rss_mb start {mb[0]:.1f} end {mb[-1]:.1f} max {max(mb):.1f} "
               f"samples {len(mb)}")
     print("SOAK rss_per_minute_mb " + " ".join(f"{m:.0f}:{r:.0f}" for m, r in zip(minutes[::4], main[::4])))
     (ARTIFACTS / "soak_memory.csv").write_text(
-        "t_s,appliance_rss_mb,children_rss_mb\n" + "\n".join(f"{t:.0f},{a:.1f},{c:.1f}" for t, a, c in samples))
+        "t_s,appliance_rss_mb,children_rss_mb,browser_pss_mb\n"
+        + "\n".join(f"{t:.0f},{a:.1f},{c:.1f},{b:.1f}" for t, a, c, b in samples))
     assert proc.returncode == 0, output[-3000:]
     assert "stopped cleanly" in output
     assert "Traceback" not in output, output[-5000:]
