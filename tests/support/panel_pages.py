@@ -15,7 +15,9 @@ def event_log_text(page) -> str:
 
 
 def wait_text(page, text: str, timeout_ms: int = 60_000) -> None:
-    page.get_by_text(text).first.wait_for(timeout=timeout_ms)
+    """Wait until ``text`` is shown. Only visible matches count: a hidden tab, or the mounted but
+    closed option list of a dropdown, may hold the same text earlier in the page."""
+    page.get_by_text(text).filter(visible=True).first.wait_for(timeout=timeout_ms)
 
 
 def disabled(page, name: str) -> bool:
@@ -37,7 +39,10 @@ def choose(page, label: str, option: str) -> None:
     box.wait_for(state="visible")
     if box.input_value() == option:
         return
-    click(box)
+    # Viser's dropdown is a searchable Mantine Select: it opens on focus; a dispatched click alone
+    # does not open it. Blur first so that the focus event fires even when it still has the focus.
+    box.evaluate("input => input.blur()")
+    box.focus()
     click(page.get_by_role("option", name=option, exact=True))
 
 
