@@ -83,6 +83,10 @@ class PanelSession:
             pending = self.session.pending()
             outcome = self._runner.run_stroke(self.session.next_stroke_policy(), stroke_index=pending.stroke_index)
             self.session.record_stroke(outcome)
+            if outcome.episode_id is not None:
+                # a "session" event: every panel's episode lists and export checklist follow the store
+                self.app.log_event("session", f"session {self.session.session_id}: stroke {pending.stroke_index + 1} "
+                                              f"recorded as episode {outcome.episode_id}")
             if self.scale is not None and outcome.scale_reading_g is not None:
                 self.session.enter_weight(outcome.scale_reading_g, operator=SCALE_OPERATOR)
                 if progress:

@@ -46,8 +46,15 @@ def choose(page, label: str, option: str) -> None:
     click(page.get_by_role("option", name=option, exact=True))
 
 
+THROTTLE_FLUSH_JS = "() => new Promise(done => setTimeout(done, 120))"
+
+
 def fill_text(page, label: str, value: str) -> None:
+    """Type ``value`` into the field ``label``, then let the page send it: Viser sends input values
+    through a 50 ms throttle, and a button click sent sooner overtakes it (the server would act on
+    the old value). The wait is a timer in the page itself, queued after the throttle's."""
     type_into(field(page, label), value)
+    page.evaluate(THROTTLE_FLUSH_JS)
 
 
 _RED_COLUMNS_JS = """(title) => {
