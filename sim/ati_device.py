@@ -1,4 +1,4 @@
-"""Emulated ATI NETCANOEM board (a Mini45: SI-145-5 range by default, sim/emulator.py sets SI-580-20) on a CAN bus.
+"""Emulated ATI NETCANOEM board (a Mini45: SI-145-5 range by default, sim/emulator/config.py sets SI-580-20) on a CAN bus.
 
 The device turns what the transducer measures (sim/ft_transducer.py: the true
 wrench plus offset, thermal drift and noise, N and Nm in the sensor frame)

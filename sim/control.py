@@ -8,9 +8,25 @@ One request datagram, one reply datagram:
     reply    {"id": 7, "ok": true, "result": null}
     error    {"id": 7, "ok": false, "error": "message naming the problem"}
 
-Operations (served by sim/emulator.py): ping, push, clear_push, hand_set,
-hand_programme, hand_state, truth, set_fault, set_power, stats, shutdown,
-and the planing ops of sim/planing_emulation.py (PLANING_OPS).
+Operations (the table of sim/emulator/control_ops.py, which the emulator serves;
+its ``control_ops_doc()`` writes this list; * also on a black box's operator port):
+
+    * ping            the KRC's FRI address, its remote and whether it runs in lockstep
+    * push            apply "force_n", "torque_nm" (N, Nm, world frame) at model "site" until cleared
+    * clear_push      remove the external wrench of push
+    * hand_set        set the virtual demonstrator's hand (EmulatedHand.set); returns hand_state
+    * hand_programme  run a programme of hand moves (EmulatedHand.run_programme); returns hand_state
+    * hand_state      emulator time, TCP pose, contact normal force (N) and the hand's programme
+      truth           the true simulated state (joints, TCP pose, contact force, F/T) and the KRC's state
+      set_fault       fault injection (FaultConfig fields) on "path" "msr", "cmd" or "both"; returns the settings
+      set_power       switch the drives on or off ("on", default true)
+      stats           the run's counters, link grading and cycle timing
+      shutdown        stop the emulator after this cycle
+      planing_begin   arm a stroke on "board" ("A".."D"; "seed", "stroke_seed", ...); returns the board's state
+      planing_end     end the stroke now; returns its result summary
+      scale_read      one reading (g) of the lab scale (the chips of the last finished stroke)
+      board_state     the stroke state and a summary of a board's surface
+      board_save      save a board's surface to "path" (.npz); returns the path
 
 Ordered after an FRI answer (lockstep): a request may carry ``"after_seq":
 k``, the sendSeqCount of the last measurement its sender's FRI link

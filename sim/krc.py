@@ -1,7 +1,7 @@
 """The emulated KRC: FRI state machine and per-cycle duties, without sockets.
 
 One ``Krc`` plays the controller side of FRI 1.0 for one physics model. The
-network loop (sim/emulator.py) feeds it every datagram it receives
+network loop (sim/emulator/cycle.py) feeds it every datagram it receives
 (``on_datagram``), sends what ``advance`` returns, and reports the send time
 (``on_sent``). ``advance`` runs one FRI cycle: grade the link, run the state
 machine on the newest command, step the physics ``cycle / 1 ms`` times with

@@ -1,7 +1,7 @@
 """An in-process stand-in for the emulator's control channel: the real ArmPhysics, EmulatedHand and
 PlaningEmulation stepped directly (teach mode: zero stiffness, gravity compensation), no sockets.
 
-``call`` serves the same ops as sim/emulator.py and then runs ``steps_per_call`` physics steps, so the
+``call`` serves the same ops as the emulator (sim/emulator/control_ops.py) and then runs ``steps_per_call`` physics steps, so the
 ScriptedDemonstrator sees a fixed simulated spacing of its looks at the hand (or a very coarse one);
 ``run_for_s`` is what an appliance holding the lockstep clock gives it (``wait_for_s``).
 """

@@ -147,9 +147,11 @@ def test_a_bare_scene_has_no_board():
 
 
 def test_the_emulator_serves_exactly_the_planing_ops():
-    from sim import emulator, planing_emulation
+    from sim import planing_emulation
+    from sim.emulator import control_ops
 
-    assert emulator.PLANING_OPS == planing_emulation.PLANING_OPS
+    assert [op for op in control_ops.CONTROL_OPS if op.startswith(("planing_", "scale_", "board_"))] == list(
+        planing_emulation.PLANING_OPS)
 
 
 def test_a_plane_pressed_at_rest_keeps_the_force_it_had_until_it_moves(bench):
