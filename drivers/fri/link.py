@@ -39,39 +39,31 @@ what the link commands); a trajectory whose next setpoint has not been
 streamed yet makes the link wait (``starved``) instead of stalling on the
 watchdog. Whether the link answers at all is the process loop's gate
 (drivers/fri/process.py, ``hold_clock``).
+
+Here: the socket, the controls between cycles and the cycle itself (receive,
+check, answer). Beside it: the link's settings (link_config.py), its controls'
+results and trajectory states (link_results.py), what an answer commands
+(link_command.py: handshake, mirror, motion sources through the guards) and
+what a cycle hands on (link_sample.py: the F/T poll, the published sample);
+the last two are FriLink's base classes, so the cycle calls them as before.
 """
 from __future__ import annotations
 
-import enum
 import socket
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from drivers.ati.connect import FtConnection
-from drivers.ati.errors import FtError, FtTimeoutError
 from drivers.fri import codec
-from drivers.fri.codec import CMD_DTYPE, FLAGS_FOR_CONTROL, MSR_DTYPE, ControlMode, FriQuality, FriState, KrlStrategy
-from drivers.fri.handshake import KrlHandshake
-from drivers.fri.motion import (
-    DEFAULT_DAMPING,
-    DEFAULT_HOLD_STIFFNESS,
-    ExecuteSource,
-    ExecuteState,
-    HoldSource,
-    MotionTarget,
-    TeachSource,
-)
+from drivers.fri.codec import CMD_DTYPE, FLAGS_FOR_CONTROL, MSR_DTYPE, ControlMode, FriQuality, FriState
+from drivers.fri.link_command import MOTION_MODES, LinkCommand
+from drivers.fri.link_config import LinkConfig, LinkError
+from drivers.fri.link_results import CONTROL_RESULT_TEXT, ControlResult, TrajectoryState
+from drivers.fri.link_sample import LOCKSTEP_FT_TIMEOUT_S, LinkSample
+from drivers.fri.motion import ExecuteSource, ExecuteState, HoldSource, MotionTarget, TeachSource
 from drivers.fri.peer import PeerConfigError, PeerLock, resolve_host
 from drivers.fri.plausibility import IMPLAUSIBLE_TEXT, Implausible, MeasurementCheck
-from drivers.fri.safety import (
-    FRI_MIN_CYCLE_S,
-    SafetyLimits,
-    clamp_to_workspace,
-    clamp_wrench,
-    force_beyond_stop,
-)
+from drivers.fri.safety import FRI_MIN_CYCLE_S, force_beyond_stop
 from drivers.fri.setpoint import ContinuousSetpoint
 from drivers.fri.stats import Counter, LinkStats
 from drivers.fri.udp import STAMP_ANCILLARY_BYTES, enable_kernel_timestamps, kernel_stamp_s
@@ -82,94 +74,16 @@ _HEADER, _HEADER_AT = codec.field_struct(MSR_DTYPE, "send_seq", "refl_seq", "pac
 _SEQ_PAIR, _SEQ_PAIR_AT = codec.field_struct(CMD_DTYPE, "send_seq", "refl_seq")
 _STATE_QUALITY, _STATE_QUALITY_AT = codec.field_struct(MSR_DTYPE, "state", "quality")
 _POWER_CONTROL, _POWER_CONTROL_AT = codec.field_struct(MSR_DTYPE, "power", "control")
-_KRC_TIME, _KRC_TIME_AT = codec.field_struct(MSR_DTYPE, "timestamp")
 _SAMPLE_TIME, _SAMPLE_TIME_AT = codec.field_struct(MSR_DTYPE, "desired_msr_sample_time")
 _RX_BYTES = 4096  # larger datagrams arrive truncated and are dropped as wrong-size
 _CART_IMP_FLAGS = int(FLAGS_FOR_CONTROL[ControlMode.CART_IMP])
 _FLAGS_BY_CONTROL = [int(FLAGS_FOR_CONTROL.get(c, 0)) for c in ControlMode]
-_MOTION_MODES = (LinkMode.HOLD, LinkMode.TEACH, LinkMode.EXECUTE)
 _FORCE_STOP_MODES = (LinkMode.HOLD, LinkMode.EXECUTE)
-_COMPLIANT_STIFFNESS_N_M = 1.0  # below this a translation axis counts as free (force control)
 #: This many implausible measurements in a row make the link hold.
 IMPLAUSIBLE_RUN = 10
-#: Asking for CMD waits while the KRC's command and the measured pose disagree;
-#: after this many cycles of it, hold_reason says so.
-_UNSYNCED_REPORT_CYCLES = 200
-#: Lockstep: the F/T reply to a poll is awaited this long (wall clock); longer is a lockstep fault.
-LOCKSTEP_FT_TIMEOUT_S = 5.0
 
 
-class LinkError(RuntimeError):
-    """The link cannot start (e.g. the port is taken)."""
-
-
-class ControlResult(enum.IntEnum):
-    OK = 0
-    ESTOP_LATCHED = 1  # only reset() leaves STOPPED
-    NOT_COMMANDING = 2  # execute needs FRI CMD with Cartesian impedance
-    BAD_TRAJECTORY = 3  # the points in the setpoint ring do not match the request
-    BAD_MODE = 4  # not a mode set_mode accepts
-    NO_SETPOINT_RING = 5
-
-
-CONTROL_RESULT_TEXT = {
-    ControlResult.OK: "ok",
-    ControlResult.ESTOP_LATCHED: "e-stop is latched: reset() first",
-    ControlResult.NOT_COMMANDING: "the robot is not commandable yet (needs FRI CMD in Cartesian impedance): "
-    "set_mode(HOLD) and wait until status().commanding",
-    ControlResult.BAD_TRAJECTORY: "the setpoint ring does not hold the announced trajectory",
-    ControlResult.BAD_MODE: "set_mode accepts MONITOR, HOLD, TEACH (EXECUTE via execute(), STOPPED via estop())",
-    ControlResult.NO_SETPOINT_RING: "this link has no setpoint ring",
-}
-
-
-class TrajectoryState(enum.IntEnum):
-    IDLE = 0
-    RUNNING = 1
-    DONE = 2
-    ABORTED_WATCHDOG = 3  # stream ran dry or stalled: holding
-    ABORTED_STREAM = 4  # points overwritten or out of sequence
-    ABORTED_MODE = 5  # a mode change or e-stop
-    ABORTED_LINK_LOSS = 6
-    ABORTED_FRI = 7  # the KRC left CMD (e.g. bad quality)
-    ABORTED_IMPLAUSIBLE = 8  # a run of implausible measurements
-
-
-@dataclass(frozen=True)
-class LinkConfig:
-    listen_host: str = "127.0.0.1"
-    listen_port: int = 49938  # 0: any free port
-    initial_mode: LinkMode = LinkMode.MONITOR
-    limits: SafetyLimits = field(default_factory=SafetyLimits)
-    handshake: KrlHandshake = field(default_factory=KrlHandshake)
-    hold_stiffness: tuple = DEFAULT_HOLD_STIFFNESS  # N/m x3, Nm/rad x3
-    hold_damping: tuple = DEFAULT_DAMPING
-    teach_damping: tuple = DEFAULT_DAMPING
-    deadline_s: float = 0.0  # answer deadline after arrival; 0: the KRC's desiredCmdSampleTime
-    lockstep: bool = False  # the KRC is a lockstep emulator: cycles, not seconds (module docstring)
-    hold_clock: bool = False  # lockstep: answer only the cycles the client grants (process.py)
-    recv_timeout_s: float = 0.005  # how often an idle link checks for link loss and controls
-    kernel_timestamps: bool = True  # latency from the kernel's arrival stamp (SO_TIMESTAMPNS)
-    rcvbuf_bytes: int = 0  # 0: the system default
-    ft: FtConnection | None = None  # the F/T sensor the link process opens and polls
-    krc_host: str = ""  # the KRC's address; '': the first sender of a plausible measurement, locked
-    krc_port: int = 0  # the KRC's source port when the lab fixes it; 0: any port of krc_host
-    cycle_s: float = 0.001  # the FRI cycle configured on the KRC (bounds the setpoint's speed per cycle)
-
-    def __post_init__(self) -> None:
-        if not 0 <= self.listen_port <= 65535:
-            raise ValueError(f"listen_port must be 0..65535, got {self.listen_port}")
-        if not 0 <= self.krc_port <= 65535:
-            raise ValueError(f"krc_port must be 0..65535, got {self.krc_port}")
-        if not FRI_MIN_CYCLE_S <= self.cycle_s <= 0.1:
-            raise ValueError(f"cycle_s must be 0.001..0.1 s (FRI's range), got {self.cycle_s}")
-        if self.initial_mode not in (LinkMode.MONITOR, LinkMode.HOLD, LinkMode.TEACH):
-            raise ValueError(f"initial_mode must be MONITOR, HOLD or TEACH, got {LinkMode(self.initial_mode).name}")
-        if self.deadline_s < 0 or self.recv_timeout_s <= 0:
-            raise ValueError("deadline_s must be >= 0 and recv_timeout_s > 0")
-
-
-class FriLink:
+class FriLink(LinkCommand, LinkSample):
     """The remote side of one FRI connection (single-threaded use)."""
 
     def __init__(
@@ -435,7 +349,7 @@ class FriLink:
             self.link_lost = True
             self.stats.count(Counter.LINK_LOSSES)
             self._check.reset()  # the next measurement starts afresh
-            if self.mode in _MOTION_MODES:
+            if self.mode in MOTION_MODES:
                 self._abort_trajectory(TrajectoryState.ABORTED_LINK_LOSS)
                 self._resume_hold = True
         return self.link_lost
@@ -519,124 +433,6 @@ class FriLink:
             self._publish(krc_seq, arrival, latency, flags, ft_sample)
         self.cycle += 1
 
-    def _handshake(self, mode: LinkMode, state: int, quality: int) -> None:
-        hs, cmd = self.handshake, self._cmd
-        if mode in _MOTION_MODES:
-            hs.set_strategy(cmd, KrlStrategy.CART_IMP)
-            # CMD is asked for only while our command mirrors the KRC's own,
-            # so entering CMD neither jumps nor raises an interpolation error.
-            in_sync = self._setpoint.pose_in_sync
-            if state == FriState.CMD or (quality >= FriQuality.OK and in_sync):
-                hs.request_start(cmd)
-            else:
-                hs.clear_request(cmd)
-            if state != FriState.CMD and quality >= FriQuality.OK and not in_sync:
-                self._unsynced_cycles += 1
-                if self._unsynced_cycles == _UNSYNCED_REPORT_CYCLES:
-                    self._set_hold_reason("not asking for CMD: the KRC's commanded pose disagrees with the "
-                                          "measured pose")
-            else:
-                self._unsynced_cycles = 0
-        elif mode == LinkMode.MONITOR:
-            if state == FriState.CMD:
-                hs.request_stop(cmd)
-            else:
-                hs.clear_request(cmd)
-        else:  # STOPPED: stay where the KRC is; never ask to enter CMD
-            hs.clear_request(cmd)
-
-    def _mirror(self, mode: LinkMode, krc_follows: bool) -> int:
-        """Duty 3: command what the KRC commands itself (ContinuousSetpoint.mirror)."""
-        flags = 0
-        if self._setpoint.mirror(krc_follows, self._m_msr_cart, self._m_msr_jnt):
-            flags |= SafetyFlag.STEP_CLAMPED
-        self._c_tcp_ft[...] = 0.0
-        if mode == LinkMode.TEACH:
-            self._c_stiff[...] = 0.0
-            self._c_damp[...] = self._teach.damping
-        else:
-            self._c_stiff[...] = self._hold.stiffness
-            self._c_damp[...] = self._hold.damping
-        return flags
-
-    def _command_motion(self, mode: LinkMode, now_s: float) -> int:
-        """Fill the command from the active source and the guards (``now_s``:
-        the KRC clock); returns SafetyFlag bits."""
-        flags = 0
-        target = self._target
-        msr_cart = self._m_msr_cart  # plausible: finite, a rotation, reachable
-        setpoint = self._setpoint
-        setpoint.seed_from_measured(msr_cart, self._m_msr_jnt)  # only if nothing was commanded yet
-        if self._need_anchor:
-            # A new mode (or CMD just began) holds where the arm is; the
-            # setpoint ramps there from the last command, never jumps.
-            self._need_anchor = False
-            if mode == LinkMode.HOLD:
-                self._hold.set_anchor(msr_cart)
-            elif mode == LinkMode.STOPPED:
-                self._stop_hold.set_anchor(msr_cart)
-        if mode == LinkMode.HOLD:
-            self._hold.fill(target)
-        elif mode == LinkMode.TEACH:
-            self._teach.fill(target, msr_cart)
-        elif mode == LinkMode.STOPPED:
-            self._stop_hold.fill(target)
-        else:
-            state = self._execute.fill(target, now_s)
-            if state != ExecuteState.RUNNING:
-                self._finish_execute(state)
-                flags |= self._sticky_flags
-                self._hold.fill(target)
-            elif clamp_to_workspace(target.cart_pos, self.limits):
-                flags |= SafetyFlag.WORKSPACE_CLAMPED
-        # Teach too: with zero stiffness the lag costs nothing, and the hold
-        # that follows starts from a setpoint that never jumped.
-        if setpoint.follow(target.cart_pos):
-            flags |= SafetyFlag.STEP_CLAMPED
-            self.stats.count(Counter.STEP_CLAMPS)
-        if clamp_wrench(target.tcp_ft, self.limits):
-            flags |= SafetyFlag.FORCE_CLAMPED
-            self.stats.count(Counter.FORCE_CLAMPS)
-        self._c_tcp_ft[...] = target.tcp_ft
-        self._c_stiff[...] = target.stiffness
-        self._c_damp[...] = target.damping
-        return flags
-
-    def _finish_execute(self, state: ExecuteState) -> None:
-        """The trajectory ended: hold its final point (done) or the last
-        commanded pose (stalled, broken), except along the translation axes
-        that were compliant (stiffness ~0, e.g. z while pressing), where the
-        hold takes the measured position instead of pulling the arm toward
-        a setpoint it was never meant to reach. The setpoint then ramps
-        there under the per-cycle step bound: no jump."""
-        anchor = self._hold.anchor
-        anchor[:] = self._target.cart_pos if state == ExecuteState.DONE else self._setpoint.pose
-        self._relax_compliant_axes(anchor)
-        clamp_to_workspace(anchor, self.limits)
-        if state == ExecuteState.DONE:
-            self._trajectory_state = TrajectoryState.DONE
-        elif state == ExecuteState.STALLED:
-            self._trajectory_state = TrajectoryState.ABORTED_WATCHDOG
-            self.stats.count(Counter.WATCHDOG_HOLDS)
-        else:
-            self._trajectory_state = TrajectoryState.ABORTED_STREAM
-        self._execute.stop()
-        self.mode = LinkMode.HOLD
-        self._sticky_flags = SafetyFlag.WATCHDOG_HOLD if state == ExecuteState.STALLED else 0
-        self._need_anchor = False
-
-    def _relax_compliant_axes(self, frame: np.ndarray) -> None:
-        """Move ``frame`` (12, in place) to the measured position along the
-        task-frame translation axes last commanded with zero stiffness."""
-        compliant = self._c_stiff[:3] < _COMPLIANT_STIFFNESS_N_M
-        if not compliant.any():
-            return
-        f = frame.reshape(3, 4)
-        rotation = f[:, :3]
-        offset_task = rotation.T @ (self._m_msr_cart.reshape(3, 4)[:, 3] - f[:, 3])
-        offset_task[~compliant] = 0.0
-        f[:, 3] += rotation @ offset_task
-
     @property
     def krc_clock_s(self) -> float:
         """The KRC's clock (s): measurement cycles counted (lost ones included) times the cycle."""
@@ -654,85 +450,8 @@ class FriLink:
         return (self.mode == LinkMode.EXECUTE and ex is not None and ex.state == ExecuteState.RUNNING
                 and ex.index + 1 < ex.count and ex.cursor + 1 >= ex.ring.write_count)
 
-    def _request_ft_lockstep(self) -> bool:
-        """Lockstep: send this cycle's F/T poll; True (counted) when it could not be sent."""
-        try:
-            self._ft.begin_read()
-        except (FtError, OSError):
-            self.stats.count(Counter.FT_ERRORS)
-            return True
-        return False
 
-    def _collect_ft_lockstep(self, arrival: float):
-        """Lockstep: wait for the reply to this cycle's poll before answering, so the sample is the
-        wrench of this cycle's measurement (the emulator moves on to the next measurement only once
-        it has the answer); stamped with its arrival. A silent sensor is a lockstep fault."""
-        try:
-            sample = self._ft.finish_read(LOCKSTEP_FT_TIMEOUT_S)
-        except FtTimeoutError:
-            self.stats.count(Counter.FT_MISSING)
-            self.lockstep_fault = (f"the F/T sensor did not answer a lockstep poll within "
-                                   f"{LOCKSTEP_FT_TIMEOUT_S:g} s (cycle {self.cycle})")
-            return None
-        except (FtError, OSError):
-            self.stats.count(Counter.FT_ERRORS)
-            return None
-        sample.t_host_s = arrival
-        return sample
-
-    def _poll_ft(self):
-        """The F/T reply to last cycle's poll (or None), then the next poll.
-        After the FRI answer, so the sensor never delays it."""
-        try:
-            sample = self._ft.collect()
-            self._ft.request()
-        except (FtError, OSError):
-            self.stats.count(Counter.FT_ERRORS)
-            return None
-        if sample is None:
-            self.stats.count(Counter.FT_MISSING)
-        return sample
-
-    def _publish(self, krc_seq: int, arrival: float, latency: float, flags: int, ft_sample=None) -> None:
-        ring = self.sample_ring
-        s = ring.slot()
-        m = self._msr
-        s["cycle"] = self.cycle
-        s["t_host_s"] = arrival
-        s["krc_time_s"] = _KRC_TIME.unpack_from(self._rx, _KRC_TIME_AT)[0]
-        s["krc_seq"] = krc_seq
-        # u16 on the wire, u8 in the sample: out-of-range values saturate
-        s["fri_state"] = min(self.fri_state, 255)
-        s["quality"] = min(self.quality, 255)
-        s["control"] = min(self.control, 255)
-        s["mode"] = self.mode
-        s["power"] = self.power
-        s["answer_latency_s"] = latency
-        s["safety_flags"] = flags
-        s["cmd_flags"] = self._c_flags
-        s["msr_jnt_pos"] = m["msr_jnt_pos"]
-        np.add(m["cmd_jnt_pos"], m["cmd_jnt_pos_fri_offset"], out=s["cmd_jnt_pos"])
-        s["msr_jnt_trq"] = m["msr_jnt_trq"]
-        s["est_ext_jnt_trq"] = m["est_ext_jnt_trq"]
-        s["msr_cart_pos"] = self._m_msr_cart
-        np.add(self._m_cmd_cart, self._m_cmd_cart_off, out=s["cmd_cart_pos"])
-        s["est_ext_tcp_ft"] = self._m_ext_ft
-        s["setpoint_cart_pos"] = self._c_cart_pos
-        s["setpoint_tcp_ft"] = self._c_tcp_ft
-        s["setpoint_cart_stiffness"] = self._c_stiff
-        s["setpoint_cart_damping"] = self._c_damp
-        ex = self._execute
-        executing = self.mode == LinkMode.EXECUTE
-        s["trajectory_id"] = ex.trajectory_id if executing else 0
-        s["trajectory_index"] = ex.index if executing else 0
-        if ft_sample is None:
-            s["ft_valid"] = 0
-        else:
-            s["ft_valid"] = 1
-            s["ft_saturated"] = ft_sample.saturated
-            s["ft_status"] = ft_sample.status
-            s["ft_counter"] = ft_sample.counter
-            s["ft_t_host_s"] = ft_sample.t_host_s
-            s["ft_wrench"] = ft_sample.wrench
-        ring.commit()
-
+# The link's settings and its controls' results have their own modules (link_config.py, link_results.py);
+# their users import them from here as before.
+__all__ = ["CONTROL_RESULT_TEXT", "IMPLAUSIBLE_RUN", "LOCKSTEP_FT_TIMEOUT_S", "ControlResult", "FriLink", "LinkConfig",
+           "LinkError", "TrajectoryState"]
