@@ -141,7 +141,7 @@ def _planing_op(op: str) -> Callable[[Emulator, dict], Any]:
 for _name in PLANING_OPS:  # served by sim/planing_emulation.py
     CONTROL_OPS[_name] = ControlOp(_name, _PLANING_DOCS[_name], _planing_op(_name))
 
-#: What a black box's operator port serves: a person's hands on the plane (sim/demonstrator.py EmulatedHand).
+#: What a black box's operator port serves: a person's hands on the plane (sim/emulated_hand.py EmulatedHand).
 OPERATOR_OPS = tuple(name for name, op in CONTROL_OPS.items() if op.operator)
 
 

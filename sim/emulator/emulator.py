@@ -15,7 +15,7 @@ import numpy as np
 
 from drivers.fri.udp import STAMP_ANCILLARY_BYTES, enable_kernel_timestamps
 from sim.control import LOOPBACK, ControlServer
-from sim.demonstrator import EmulatedHand
+from sim.emulated_hand import EmulatedHand
 from sim.emulator.config import EmulatorConfig, EmulatorError
 from sim.emulator.control_ops import serve_control_request
 from sim.emulator.cycle import EmulatorCycle
@@ -123,7 +123,7 @@ class Emulator(EmulatorCycle):
         self.sent = 0
         self._stop_requested = False
         self.wall_time_s = 0.0
-        self.hand = None  # sim.demonstrator.EmulatedHand, made on the first hand_set
+        self.hand = None  # sim.emulated_hand.EmulatedHand, made on the first hand op
 
     def _ft_clock_s(self) -> float:
         return self._sent_sim_s if self.config.lockstep else self.krc.sim_time_s
@@ -151,7 +151,7 @@ class Emulator(EmulatorCycle):
         return self.planing
 
     def emulated_hand(self) -> EmulatedHand:
-        """The virtual demonstrator's hand (sim/demonstrator.py), made on the first hand op."""
+        """The virtual demonstrator's hand (sim/emulated_hand.py), made on the first hand op."""
         if self.hand is None:
             self.hand = EmulatedHand(self.physics)
         return self.hand

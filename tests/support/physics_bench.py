@@ -8,7 +8,7 @@ ScriptedDemonstrator sees a fixed simulated spacing of its looks at the hand (or
 import numpy as np
 
 from sim.arm_physics import CART_IMP, ArmPhysics
-from sim.demonstrator import EmulatedHand
+from sim.emulated_hand import EmulatedHand
 from sim.planing_emulation import PLANING_OPS, PlaningEmulation, handle_planing_request
 
 
