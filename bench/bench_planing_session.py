@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 
 from appliance.store import SessionStore
-from appliance.trials.planing_session import PlaningSession, SessionSettings, run_session, scale_weight_source
+from appliance.trials.planing_session import PlaningSession, SessionSettings
+from appliance.trials.session_driver import run_session, scale_weight_source
 from appliance.trials.report import format_row
 from appliance.trials.stroke_runner import SimulatedStrokeRunner, simulated_demonstration
 

@@ -36,8 +36,8 @@ import numpy as np
 from appliance.config import resolve_data_dir
 from appliance.errors import UserError
 from appliance.store import SessionStore
-from appliance.trials.planing_session import (PendingStroke, PlaningSession, SessionSettings,
-                                              find_unfinished_session, run_session, scale_weight_source)
+from appliance.trials.planing_session import PendingStroke, PlaningSession, SessionSettings, find_unfinished_session
+from appliance.trials.session_driver import run_session, scale_weight_source
 from appliance.trials.report import format_row
 from appliance.trials.stroke_runner import SimulatedStrokeRunner, StrokeOutcome, simulated_demonstration
 from appliance.trials.weights import EXPECTED

@@ -27,87 +27,35 @@ before it left, and its weight is entered before the next one runs, so an
 exploration round is not a batch of independent rollouts and the session does
 not use appliance/executor. Its batch form, each stroke on a copy of the board,
 is appliance/trials/simulated_planing.py (`appliance study`, bench_executor).
+
+Here: the session's facts, its derived state and its steps. Beside it: the
+settings and the stroke cost (session_settings.py), the report and the rerun
+record (session_report.py, software_versions.py) and the loop that drives a
+session to its end (session_driver.py: run_session).
 """
 from __future__ import annotations
 
-import dataclasses
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
 from appliance.api import BoardFrame, SessionReport, StrokeRequest
-from appliance.errors import UserError
 from appliance.learning.exploration import Exploration
 from appliance.learning.pi2 import PI2
 from appliance.store import OperatorEntry, SessionStore, StoreError
-from appliance.trials import report as report_module
-from appliance.trials.imitation import ORIENTATION_ENCODINGS, PlaningPolicy, imitate
-from appliance.trials.stroke_runner import StrokeOutcome, StrokeRunner
-from appliance.trials.weights import parse_chips_weight
 from appliance.trials.boards import BOARDS
+from appliance.trials.imitation import PlaningPolicy, imitate
+from appliance.trials.session_report import reproduce_record, write_session_report
+from appliance.trials.session_settings import PHASES, SessionError, SessionSettings, chips_cost
+from appliance.trials.stroke_runner import StrokeOutcome
+from appliance.trials.weights import parse_chips_weight
 
 SESSION_KIND = "planing_improvement"
 CHIP_WEIGHT = "chip_weight"
 BOARD_FRAME = "board_frame"  # operator entry: the registered board (appliance.api.BoardFrame as JSON)
 SCALE_OPERATOR = "scale"
-PHASES = ("IP", "EXP1", "UP1", "EXP2", "UP2")
-REPORTS_DIR = "reports"
-
-
-class SessionError(UserError):
-    """A session action that is refused now (wrong step, unknown stroke, bad setting)."""
-
-
-def chips_cost(grams: float) -> float:
-    """The PI2 terminal cost of a stroke: phi = exp(-2 * chips weight in grams) (eq. 3.18)."""
-    return math.exp(-2.0 * grams)
-
-
-@dataclass(frozen=True)
-class SessionSettings:
-    """Stroke counts, exploration and learning constants of a session (defaults: the thesis')."""
-    strokes_ip: int = 30
-    strokes_exp: int = 10
-    strokes_up: int = 10
-    alpha_eps: tuple[float, float] = (0.40, 0.30)
-    n_kernels: int = 14
-    orientation: str = "quaternion"
-    rate_hz: float = 1000.0
-    c: float = 12.0
-    control_cost_weight: float = 0.0
-    seed: int = 0
-    # The current policy's measured mean cost (IP strokes for round 1, UP1 for
-    # round 2) joins each PI2 update as a zero-noise rollout, so a round whose
-    # explorations are all worse keeps the policy (not in Algorithm 1; see
-    # appliance/learning/ask_tell.py set_baseline_cost). False: the thesis' update.
-    pi2_baseline: bool = True
-
-    def validated(self) -> "SessionSettings":
-        if self.strokes_ip < 1 or self.strokes_up < 1:
-            raise SessionError(f"IP and UP need at least one stroke each, got {self.strokes_ip} and {self.strokes_up}")
-        if self.strokes_exp < 2:
-            raise SessionError(f"a PI2 round needs at least 2 exploration strokes, got {self.strokes_exp}")
-        if len(self.alpha_eps) != 2 or not all(a > 0 for a in self.alpha_eps):
-            raise SessionError(f"alpha_eps must be two positive numbers (rounds 1 and 2), got {self.alpha_eps}")
-        if self.orientation not in ORIENTATION_ENCODINGS:
-            raise SessionError(f"orientation must be one of {ORIENTATION_ENCODINGS}, got {self.orientation!r}")
-        return self
-
-    def schedule(self) -> list[tuple[str, int]]:
-        """(phase, stroke count) in session order."""
-        return [("IP", self.strokes_ip), ("EXP1", self.strokes_exp), ("UP1", self.strokes_up),
-                ("EXP2", self.strokes_exp), ("UP2", self.strokes_up)]
-
-    def to_dict(self) -> dict:
-        return {**dataclasses.asdict(self), "alpha_eps": list(self.alpha_eps)}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "SessionSettings":
-        return cls(**{**data, "alpha_eps": tuple(data["alpha_eps"])})
 
 
 @dataclass
@@ -351,44 +299,11 @@ class PlaningSession:
         """Write the report (JSON + figures) under the data directory (reports/session-ID) or
         ``out_dir``; works mid-session too (missing phases are empty). ``provenance``: what the
         runner adds to the rerun record (``reproduce`` in the JSON, see :meth:`reproduce_record`)."""
-        out = Path(out_dir) if out_dir is not None else self.store.data_dir / REPORTS_DIR / f"session-{self.session_id}"
-        ip_rollout = self.policy.rollout()
-        profiles = {"demonstration": (np.asarray(self.demonstration["t_s"]),
-                                      np.asarray(self.demonstration["normal_force_n"])),
-                    "IP (imitated)": (ip_rollout["t_s"], ip_rollout["normal_force_n"])}
-        for r in (1, 2):
-            if r in self.rounds and self.rounds[r].update_weights is not None:
-                rollout = self.policy.rollout(self.rounds[r].update_weights)
-                profiles[f"UP{r}"] = (rollout["t_s"], rollout["normal_force_n"])
-        extra = {"session_id": self.session_id, "board": self.board, "finished": self.finished,
-                 "demo_episode_id": self.demo_episode_id, "settings": self.settings.to_dict(),
-                 "fit_rmse": self.policy.fit_rmse, "n_dmps": self.policy.n_dmps,
-                 "strokes": [{**w, "episode_id": self.strokes[w["stroke_index"]].episode_id,
-                              "rollout_id": self.strokes[w["stroke_index"]].rollout_id} for w in self.weights()],
-                 "late_corrections": self._late_corrections(),
-                 "pi2_rounds": {str(r): {"alpha_eps": self.settings.alpha_eps[r - 1],
-                                         "history": rnd.latest_state.get("history", []),
-                                         "force_weights_before": rnd.start_state["weights"],
-                                         "force_weights_after": None if rnd.update_weights is None
-                                         else rnd.update_weights.tolist()}
-                                for r, rnd in self.rounds.items()},
-                 "reproduce": self.reproduce_record(provenance)}
-        row, json_path, figures = report_module.write_report(out, self.board, self.samples(), profiles, extra)
-        return SessionReport(rows=[row], figure_paths=[str(p) for p in figures], json_path=str(json_path))
+        return write_session_report(self, out_dir, provenance)
 
     def reproduce_record(self, provenance: dict | None = None) -> dict:
-        """Everything needed to rerun the session exactly: the software's versions, the seed and
-        settings, the board preset, the demonstration (episode id, file and its SHA-256) and
-        what the runner adds (``provenance``: e.g. the emulator's lockstep clock)."""
-        demo = None
-        if self.demo_episode_id is not None:
-            try:
-                row = self.store.get_episode(self.demo_episode_id)
-                demo = {"episode_id": self.demo_episode_id, "path": str(row.path), "sha256": _file_sha256(row.path)}
-            except (StoreError, OSError) as error:
-                demo = {"episode_id": self.demo_episode_id, "error": str(error)}
-        return {"versions": software_versions(), "seed": self.settings.seed, "settings": self.settings.to_dict(),
-                "board": self.board, "demonstration": demo, "session_id": self.session_id, **(provenance or {})}
+        """Everything needed to rerun the session exactly (appliance/trials/session_report.py)."""
+        return reproduce_record(self, provenance)
 
     # --- derived state -------------------------------------------------------------
     def _request(self, index: int, awaiting: str) -> PendingStroke:
@@ -496,7 +411,7 @@ class PlaningSession:
         self.rounds[r] = _Round(r, base_id, state, state_id, state)
         return self.rounds[r]
 
-    def _late_corrections(self) -> list[dict]:
+    def late_corrections(self) -> list[dict]:
         """Corrections of exploration weights entered after the round's updated policy had run."""
         late = []
         for r, rnd in self.rounds.items():
@@ -512,47 +427,6 @@ class PlaningSession:
 
     def _rollout_created_at(self, rollout_id: int) -> str:
         return next(r["created_at"] for r in self.store.list_rollouts() if r["id"] == rollout_id)
-
-
-def software_versions() -> dict:
-    """The versions a rerun needs: Python, the appliance (and its git commit when run from a
-    checkout), and the libraries that compute the numbers."""
-    import platform
-    from importlib import metadata
-
-    versions = {"python": platform.python_version(), "platform": platform.platform()}
-    for package in ("skill-appliance", "numpy", "scipy", "mujoco", "python-can"):
-        try:
-            versions[package] = metadata.version(package)
-        except metadata.PackageNotFoundError:
-            versions[package] = None
-    versions["git_commit"] = _git_commit()
-    return versions
-
-
-def _git_commit() -> str | None:
-    import subprocess
-
-    try:
-        done = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent, capture_output=True,
-                              text=True, timeout=5)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=Path(__file__).resolve().parent, capture_output=True, text=True, timeout=5)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    if done.returncode != 0:
-        return None
-    return done.stdout.strip() + ("+modified" if dirty.stdout.strip() else "")
-
-
-def _file_sha256(path) -> str:
-    import hashlib
-
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _board_name(board: str) -> str:
@@ -584,50 +458,8 @@ def find_unfinished_session(store: SessionStore, board: str, demo_episode_id: in
     return None
 
 
-# --- the driver loop -----------------------------------------------------------------
-WeightSource = Callable[[PendingStroke, StrokeOutcome | None, str | None], str | float]
-ProgressCallback = Callable[[float, str], None]
-
-
-def scale_weight_source(request: PendingStroke, outcome: StrokeOutcome | None, refusal: str | None) -> float:
-    """Auto-scale: the scale's reading of the stroke (stored with operator "scale")."""
-    if refusal is not None:
-        raise SessionError(f"the scale's reading for stroke {request.stroke_index + 1} was refused: {refusal}")
-    if outcome is None or outcome.scale_reading_g is None:
-        raise SessionError(f"stroke {request.stroke_index + 1} has no scale reading: weigh the chips and enter them")
-    return outcome.scale_reading_g
-
-
-def run_session(session: PlaningSession, runner: StrokeRunner, weight_source: WeightSource,
-                progress: ProgressCallback | None = None, operator: str | None = None) -> SessionReport:
-    """Step the session to its end: run each pending stroke, then take its weight from
-    ``weight_source(request, outcome, refusal)`` (asked again with the refusal message
-    when an entry is refused; it may return ``(weight, operator)``), and write the report.
-    ``operator`` defaults to "scale" for `scale_weight_source`."""
-    who = operator if operator is not None else (SCALE_OPERATOR if weight_source is scale_weight_source else None)
-    outcome = session.last_outcome()
-    while (request := session.pending()) is not None:
-        if request.awaiting == "stroke":
-            outcome = runner.run_stroke(session.next_stroke_policy(), stroke_index=request.stroke_index)
-            session.record_stroke(outcome)
-            request = session.pending()
-        refusal = None
-        while True:
-            entry = weight_source(request, outcome, refusal)
-            entered_by = who
-            if isinstance(entry, tuple):  # (weight, who entered it)
-                entry, entered_by = entry
-            try:
-                grams = session.enter_weight(entry, operator=entered_by)
-                break
-            except UserError as error:
-                if isinstance(error, SessionError):
-                    raise
-                refusal = str(error)
-        if progress is not None:
-            done = request.stroke_index + 1
-            progress(done / session.total_strokes,
-                     f"stroke {done}/{session.total_strokes} {request.phase} {request.phase_index + 1}/"
-                     f"{request.phase_total}: {grams:.3f} g")
-    provenance = getattr(runner, "provenance", None)
-    return session.report(provenance=provenance() if provenance is not None else {"runner": type(runner).__name__})
+# The settings, the report, the software versions and the driver loop have their own modules
+# (session_settings.py, session_report.py, software_versions.py, session_driver.py); the settings'
+# names are imported from here as before.
+__all__ = ["BOARD_FRAME", "CHIP_WEIGHT", "PHASES", "SCALE_OPERATOR", "SESSION_KIND", "PendingStroke", "PlaningSession",
+           "SessionError", "SessionSettings", "StrokeRecord", "chips_cost", "find_unfinished_session"]

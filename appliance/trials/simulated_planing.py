@@ -33,7 +33,7 @@ import numpy as np
 
 from appliance.learning.tasks import Outcome
 from appliance.trials.imitation import PlaningPolicy, imitate
-from appliance.trials.planing_session import chips_cost
+from appliance.trials.session_settings import chips_cost
 from appliance.trials.stroke_runner import (MAX_COMMANDED_FORCE_N, SIMULATED_BOARD_ORIGIN_M, StrokeRunnerError,
                                             simulated_demonstration, validated_rollout)
 from sim.planing import EmulatedScale, cut_stroke, make_board, preset

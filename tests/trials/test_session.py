@@ -10,7 +10,8 @@ from appliance.learning.exploration import Exploration
 from appliance.learning.pi2 import PI2
 from appliance.store import SessionStore
 from appliance.trials.planing_session import (PHASES, PlaningSession, SessionError, SessionSettings, chips_cost,
-                                              find_unfinished_session, run_session, scale_weight_source)
+                                              find_unfinished_session)
+from appliance.trials.session_driver import run_session, scale_weight_source
 from appliance.trials.stroke_runner import SimulatedStrokeRunner
 from appliance.trials.weights import WeightEntryError
 
