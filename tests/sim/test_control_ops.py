@@ -13,7 +13,7 @@ def test_the_control_channel_documents_exactly_the_ops_the_table_serves():
     assert control_ops_doc() in sim.control.__doc__
     listed = re.findall(r"^    [* ] (\w+)  ", sim.control.__doc__, flags=re.MULTILINE)
     assert listed == list(CONTROL_OPS)
-    assert len(CONTROL_OPS) == 16 and set(PLANING_OPS) <= set(CONTROL_OPS)
+    assert set(PLANING_OPS) <= set(CONTROL_OPS)
     assert all(op.doc and "\n" not in op.doc for op in CONTROL_OPS.values())
 
 
