@@ -302,6 +302,12 @@ class FriLink(LinkCommand, LinkSample):
             self.check_link_loss(now_mono)
             return False
         reason = self._check.check()
+        if reason == Implausible.SEQUENCE and self._check.gap == 0:
+            # the measurement just answered, sent again (a lockstep emulator's probe, a
+            # duplicated datagram): not a fault of the controller, and never answered twice
+            self.stats.count(Counter.REPEATED)
+            self.check_link_loss(now_mono)
+            return False
         if reason:
             self._drop_implausible(reason, now_mono)
             return False

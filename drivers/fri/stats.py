@@ -39,6 +39,7 @@ class Counter(enum.IntEnum):
     FOREIGN_DATAGRAMS = 14  # datagrams from anyone but the locked controller (dropped, never answered)
     IMPLAUSIBLE = 15  # measurements from the controller that failed a plausibility check (dropped)
     IMPLAUSIBLE_HOLDS = 16  # runs of implausible measurements that made the link hold
+    REPEATED = 17  # measurements repeating the last answered one's sendSeqCount (ignored, never answered twice)
 
 
 STATS_DTYPE = np.dtype(

@@ -21,7 +21,11 @@ waits without a timeout, steps nothing and counts no miss; the link quality
 is graded on the emulator's clock (every answer arrives "at once"). A
 measurement that found nobody listening (ICMP port unreachable, reported
 through IP_RECVERR: the link not up yet, or restarting) is sent again after
-``LOCKSTEP_RESEND_S``, still for the same cycle. So the sequence of states is
+``LOCKSTEP_RESEND_S``, still for the same cycle; one that stays unanswered for
+``LOCKSTEP_PROBE_S`` goes out again too (a remote may take a measurement and
+stop without answering it, which no ICMP report tells: the next remote on the
+port would otherwise wait for ever; a live remote ignores the repeat,
+drivers/fri/link.py). So the sequence of states is
 fixed by the commands alone: the physics, the F/T sample a poll gets (the
 sensor thread answers with the wrench of the measurement the link last got,
 since the lockstep link polls before it answers), the hand's programme, the
@@ -51,6 +55,7 @@ from sim.emulator.cycle_timing import tighten_timer_slack
 _STOP_CHECK_EVERY = 64
 _FT_SWITCH_INTERVAL_S = 0.0001
 LOCKSTEP_RESEND_S = 0.02  # a lockstep measurement nobody received goes out again after this long
+LOCKSTEP_PROBE_S = 1.0  # a lockstep measurement unanswered this long goes out again (counted in lockstep_probes)
 _LOCKSTEP_STOP_CHECK_S = 0.1  # a lockstep wait for an answer looks at the stop request this often
 
 
@@ -285,8 +290,10 @@ class EmulatorCycle:
     def _wait_for_answer(self, wire: bytes, seq: int, sent_s: float, stop: Callable[[], bool]) -> bool:
         """Serve the sockets until the answer to the measurement sent at ``sent_s`` arrives; False
         on a stop request or, with fault injection on, after ``lockstep_timeout_s``. A
-        measurement nobody received is sent again (same cycle)."""
+        measurement nobody received, or nobody answered for ``LOCKSTEP_PROBE_S``, is sent
+        again (same cycle)."""
         krc = self.krc
+        probe_s = sent_s + LOCKSTEP_PROBE_S
         while True:
             now = perf_counter()
             faults = self.msr_path.active or self.cmd_path.active
@@ -301,9 +308,14 @@ class EmulatorCycle:
                 return True
             if not faults and stop():
                 return False
-            if self._refused and perf_counter() >= deadline:
+            now = perf_counter()
+            if self._refused and now >= deadline:
                 self._refused = False
-                self._send_measurement(wire, perf_counter())
+                self._send_measurement(wire, now)
+            elif not faults and now >= probe_s:
+                probe_s = now + LOCKSTEP_PROBE_S
+                self.lockstep_probes += 1
+                self._send_measurement(wire, now)
 
     def _spin_for_answer(self, seq: int, until_s: float) -> None:
         """Poll the socket without sleeping: a prompt answer then costs no wake-up."""

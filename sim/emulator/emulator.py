@@ -119,6 +119,7 @@ class Emulator(EmulatorCycle):
         self.step_time = TimingRing()
         self.overruns = 0
         self.lockstep_timeouts = 0
+        self.lockstep_probes = 0
         self.send_errors = 0
         self.sent = 0
         self._stop_requested = False
@@ -193,6 +194,7 @@ class Emulator(EmulatorCycle):
             "send_errors": self.send_errors,
             "overruns": self.overruns,
             "lockstep_timeouts": self.lockstep_timeouts,
+            "lockstep_probes": self.lockstep_probes,
             "send_jitter": self.send_jitter.summary_us(),
             "step_time": self.step_time.summary_us(),
             "krc": asdict(self.krc.counters),

@@ -6,7 +6,7 @@ import pytest
 
 from drivers.fri import codec
 from drivers.fri.codec import FLAGS_FOR_CONTROL, ControlMode, CmdFlags, FriQuality, FriState, KrlStrategy
-from drivers.fri.link import ControlResult
+from drivers.fri.link import IMPLAUSIBLE_RUN, ControlResult
 from drivers.fri.stats import Counter
 from drivers.types import LinkMode
 from tests.support.fri_fake_krc import HOME_FRAME
@@ -259,6 +259,22 @@ def test_sequence_gaps_are_counted_and_late_or_far_ones_dropped(bench):
     assert stats.get(Counter.IMPLAUSIBLE) == 2
     assert stats.summary()["implausible_by_reason"] == {"sequence": 2}
     assert stats.get(Counter.CYCLES) == 2
+
+
+def test_a_repeat_of_the_answered_measurement_is_ignored_not_a_fault(bench):
+    """A lockstep emulator's probe (or a duplicated datagram) repeats the last measurement: it is
+    counted, never answered twice, and no run of them makes the link hold as implausible ones do."""
+    bench.cycle()
+    for _ in range(2 * IMPLAUSIBLE_RUN):
+        bench.krc.seq = (bench.krc.seq - 1) & 0xFFFF  # the one just answered
+        bench.krc.send()
+        assert not bench.link.poll()
+    assert bench.krc.try_receive(0.05) is None
+    bench.cycle()  # the next measurement is answered as usual
+    stats = bench.link.stats
+    assert stats.get(Counter.REPEATED) == 2 * IMPLAUSIBLE_RUN
+    assert stats.get(Counter.IMPLAUSIBLE) == 0 and stats.get(Counter.IMPLAUSIBLE_HOLDS) == 0
+    assert stats.get(Counter.CYCLES) == 2 and bench.link.hold_reason_count == 0
 
 
 def test_quality_histogram_counts_reported_quality(bench):

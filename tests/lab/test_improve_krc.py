@@ -106,7 +106,6 @@ def assert_link_or_force_stop(details: dict, text: str) -> None:
         assert f"stroke {details['stroke_number']} failed" in text
 
 
-@pytest.mark.slow  # under study: since the held-clock merge the first run never sees CMD (FRI state 0) in the full run; passes alone (an earlier test interferes)
 def test_a_stroke_weighed_on_the_balance_then_a_second_run_with_typed_weights(black_box, tmp_path):
     emu, port = black_box
     data = tmp_path / "data"

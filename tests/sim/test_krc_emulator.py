@@ -21,6 +21,7 @@ from drivers.fri.codec import (
 from drivers.fri.handshake import KrlHandshake
 from sim.control import EmulatorControl, EmulatorControlError
 from sim.emulator import EmulatorConfig, EmulatorProcess
+from sim.emulator.cycle import LOCKSTEP_PROBE_S
 from sim.faults import FaultConfig
 from sim.krc import KrcConfig, KrcError
 from sim.krc_quality import GradeThresholds, QualityConfig
@@ -315,6 +316,37 @@ def test_lockstep_sends_again_a_measurement_nobody_received():
     finally:
         emu.stop()
     assert emu.final_stats["cycles"] <= 4  # the emulator did not run on while nobody listened
+
+
+def test_lockstep_probes_again_when_a_remote_took_a_measurement_and_went():
+    """A remote that received measurement k and closed without answering leaves no ICMP report:
+    the emulator sends k again after LOCKSTEP_PROBE_S, so the next remote on the port starts at k
+    (the lab's next `appliance` run against a lockstep black box)."""
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()  # bound after the fork, so the emulator holds no copy of the remote's socket
+    config = EmulatorConfig(remote=("127.0.0.1", port), control_port=0, lockstep=True, krc=tolerant_krc())
+    emu = EmulatorProcess(config, start_method="fork").start()
+    try:
+        first_remote = MiniRemote(port=port)
+        for _ in range(5):
+            first_remote.answer_one()
+        taken = decode_measurement(first_remote.sock.recv(4096))  # taken, never answered
+        first_remote.close()
+        second = MiniRemote(port=port)
+        t0 = time.monotonic()
+        resumed = second.answer_one()
+        waited_s = time.monotonic() - t0
+        following = second.answer_one()
+        second.close()
+    finally:
+        emu.stop()
+    assert int(resumed["send_seq"]) == int(taken["send_seq"])  # the same cycle, sent again
+    assert float(resumed["timestamp"]) == float(taken["timestamp"])
+    assert int(following["send_seq"]) == next_seq(int(taken["send_seq"]))
+    assert waited_s < 2 * LOCKSTEP_PROBE_S + 0.5
+    assert emu.final_stats["lockstep_probes"] >= 1 and emu.final_stats["lockstep_timeouts"] == 0
 
 
 def test_lockstep_with_fault_injection_carries_on_after_a_lost_answer(remote):

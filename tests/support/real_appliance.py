@@ -52,9 +52,6 @@ def serve_process(tmp_path, lockstep: bool = False):
             [sys.executable, "-m", "appliance", "--config", str(config), "--data-dir", str(tmp_path / "data"), "serve"]
             + (["--lockstep"] if lockstep else []),
             stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
-            # Ctrl-C must reach it even when pytest runs in the background (where SIGINT is ignored,
-            # and an ignored signal stays ignored in the child).
-            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
     try:
         assert wait_until(lambda: "robot holding" in log.read_text() or proc.poll() is not None, 120.0), log.read_text()

@@ -8,8 +8,6 @@ import os
 import random
 import re
 import signal
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -22,6 +20,7 @@ from tests.support import browser
 from tests.support.browser import click, confirm_motion, open_panel, open_tab, take_control, wait_for_button, wait_until
 from tests.support.browser_extra import checkbox
 from tests.support.browser import ARTIFACTS
+from tests.support.real_appliance import serve_process
 from tests.support.panel_pages import field, fill_text, press, wait_text
 
 SOAK_MINUTES = float(os.environ.get("SOAK_MINUTES", "30"))
@@ -159,24 +158,11 @@ def run_one_stroke(owner, number: int, grams: float) -> bool:
 def test_soak_two_browsers_strokes_for_half_an_hour(tmp_path, browser_context_factory, monkeypatch):
     # Every page step may wait minutes on a loaded 2-core machine (the soak measures memory, not speed).
     monkeypatch.setattr(browser, "LOAD_TIMEOUT_MS", PAGE_LOAD_MS)
-    config = tmp_path / "appliance.toml"
-    config.write_text("[robot]\nlisten_port = 0\n[emulator]\ncontrol_port = 0\n[panel]\nport = 0\n")
-    log = tmp_path / "serve.log"
-    with open(log, "w") as out:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "appliance", "--config", str(config), "--data-dir", str(tmp_path / "data"), "serve"]
-            + ([] if REALTIME else ["--lockstep"]),
-            stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
-            # Ctrl-C must reach it even when pytest runs in the background (where SIGINT is ignored,
-            # and an ignored signal stays ignored in the child).
-            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-        )
+    proc, log, url = serve_process(tmp_path, lockstep=not REALTIME)
     memory = MemoryLog(proc.pid)
     strokes = refused = sessions = pages_open_at = 0
     owner = None
     try:
-        assert wait_until(lambda: "robot holding" in log.read_text() or proc.poll() is not None, 120.0), log.read_text()
-        url = re.search(r"panel at (http://\S+/)", log.read_text()).group(1)
         memory.start()
         # One page after the other, each given minutes: a page's first load waits for the software
         # renderer that the other page's draws share (a minute or more on a loaded 2-core machine).
