@@ -128,7 +128,6 @@ def in_cmd(msr):
     return msr["state"] == FriState.CMD
 
 
-@pytest.mark.slow  # under study: quality 0 after 300 cycles in two quiet full runs since the held-clock merge, passes alone (an earlier test interferes)
 def test_measurements_are_well_formed_and_paced_at_the_cycle(remote, emulator):
     t0 = time.monotonic()
     msrs = [remote.answer_one() for _ in range(300)]
