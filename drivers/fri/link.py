@@ -33,9 +33,11 @@ clock advances only when it gets an answer): the link's computations follow
 cycles, never seconds. The F/T sensor is polled before the answer and its
 reply awaited, so the sample of a cycle is the wrench of that cycle's
 measurement (the emulator stands still until it is answered) and is stamped
-with that measurement's arrival; no wall-clock link loss is declared (a
-silent emulator is the appliance's failure to report, not a reason to change
-what the link commands); a trajectory whose next setpoint has not been
+with that measurement's arrival; while the appliance holds the clock no
+wall-clock link loss is declared (a silent emulator is then the appliance's
+failure to report, not a reason to change what the link commands), and a
+free-running lockstep link (the panel's `serve --lockstep`) declares it as
+in real time; a trajectory whose next setpoint has not been
 streamed yet makes the link wait (``starved``) instead of stalling on the
 watchdog. Whether the link answers at all is the process loop's gate
 (drivers/fri/process.py, ``hold_clock``).
@@ -344,8 +346,11 @@ class FriLink(LinkCommand, LinkSample):
             self._need_anchor = False
 
     def check_link_loss(self, now_s: float) -> bool:
-        """Declare the link lost after link_loss_timeout_s without a measurement (never in lockstep)."""
-        if self.config.lockstep:
+        """Declare the link lost after link_loss_timeout_s without a measurement. Never while the
+        appliance holds a lockstep emulator's clock: its waits stall the measurements on purpose
+        (a stall there is the client's wall-clock failure, drivers/fri/client.py). A free-running
+        lockstep link (the panel's) is judged like a real-time one."""
+        if self.config.lockstep and self.config.hold_clock:
             return False
         if (
             not self.link_lost
