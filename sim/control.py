@@ -27,6 +27,9 @@ its ``control_ops_doc()`` writes this list; * also on a black box's operator por
       scale_read      one reading (g) of the lab scale (the chips of the last finished stroke)
       board_state     the stroke state and a summary of a board's surface
       board_save      save a board's surface to "path" (.npz); returns the path
+      task_begin      put a skill task's ball on the arm ("task", "parameter" cm, "environment", "seed", "duration_s")
+      task_end        stop the task's ball; its rollout's reward, success and info (scored as in-process)
+      task_state      the task rollout: task, parameter, cycles recorded, the ball's position (m)
 
 Ordered after an FRI answer (lockstep): a request may carry ``"after_seq":
 k``, the sendSeqCount of the last measurement its sender's FRI link

@@ -20,7 +20,11 @@ def add_emulator_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--local-port", type=int, default=0, metavar="P",
                         help="the KRC's own UDP port on 127.0.0.1 (default: any free)")
     parser.add_argument("--cycle-ms", type=float, default=1.0, help="FRI cycle, 1..100 ms (default 1)")
-    parser.add_argument("--scene", choices=SCENES, default="planing", help="MuJoCo scene (default planing)")
+    parser.add_argument("--scene", choices=SCENES, default="planing", help="MuJoCo scene (default planing; ball-in-a-cup / basketball: the bare arm with "
+                        "the task's ball, cup or holder and basket, sim/task_emulation.py)")
+    parser.add_argument("--env", type=int, default=1, dest="task_environment", metavar="N",
+                        help="ball-in-a-cup / basketball scenes: environment 1-5, the air density of sim/tasks "
+                             "(default 1)")
     parser.add_argument("--lockstep", action="store_true",
                         help="send the next measurement as soon as the command arrives (faster than real time)")
     parser.add_argument("--lockstep-timeout-ms", type=float, default=50.0,
@@ -71,6 +75,7 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
             local_port=args.local_port,
             cycle_ms=args.cycle_ms,
             scene=args.scene,
+            task_environment=getattr(args, "task_environment", 1),
             lockstep=args.lockstep,
             lockstep_timeout_s=args.lockstep_timeout_ms / 1000.0,
             control_port=None if args.control_port < 0 or args.black_box else args.control_port,

@@ -8,7 +8,7 @@ from sim.faults import FaultConfig
 from sim.krc import KrcConfig, KrcConfigError
 
 DEFAULT_REMOTE = ("127.0.0.1", 49938)
-SCENES = ("planing", "bare")
+SCENES = ("planing", "bare", "ball-in-a-cup", "basketball")  # the last two: sim/task_emulation.py
 
 
 class EmulatorError(RuntimeError):
@@ -23,6 +23,7 @@ class EmulatorConfig:
     local_port: int = 0  # the KRC's own UDP port on 127.0.0.1 (0: any free)
     cycle_ms: float = 1.0
     scene: str = "planing"
+    task_environment: int = 1  # ball-in-a-cup / basketball scenes: the air of environment 1-5 (sim/tasks)
     lockstep: bool = False
     lockstep_timeout_s: float = 0.05  # only with fault injection on: a lost datagram must not stall the cycle
     # poll for the answer this long before sleeping in select(); 0: a shared host needs the core more
@@ -57,6 +58,8 @@ class EmulatorConfig:
             raise EmulatorError(f"remote port must be 1..65535, got {port}")
         if self.scene not in SCENES:
             raise EmulatorError(f"unknown scene {self.scene!r}; known: {', '.join(SCENES)}")
+        if not 1 <= self.task_environment <= 5:
+            raise EmulatorError(f"the task environment (--env) must be 1-5, got {self.task_environment}")
         if not self.lockstep_timeout_s > 0:
             raise EmulatorError("lockstep timeout must be positive")
         if not 0 <= self.lockstep_spin_s <= self.lockstep_timeout_s:

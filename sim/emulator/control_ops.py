@@ -15,6 +15,7 @@ import numpy as np
 from sim.control import ControlRequestError
 from sim.faults import FaultConfig
 from sim.planing_emulation import PLANING_OPS, handle_planing_request
+from sim.task_emulation import TASK_OPS, TaskEmulationError, handle_task_request
 
 Emulator = Any  # sim.emulator.emulator.Emulator: it imports this table, so it is not imported here
 
@@ -140,6 +141,25 @@ def _planing_op(op: str) -> Callable[[Emulator, dict], Any]:
 
 for _name in PLANING_OPS:  # served by sim/planing_emulation.py
     CONTROL_OPS[_name] = ControlOp(_name, _PLANING_DOCS[_name], _planing_op(_name))
+
+_TASK_DOCS = {
+    "task_begin": 'put a skill task\'s ball on the arm ("task", "parameter" cm, "environment", "seed", "duration_s")',
+    "task_end": "stop the task's ball; its rollout's reward, success and info (scored as in-process)",
+    "task_state": "the task rollout: task, parameter, cycles recorded, the ball's position (m)",
+}
+
+
+def _task_op(op: str) -> Callable[[Emulator, dict], Any]:
+    def serve(emulator: Emulator, req: dict) -> Any:
+        try:
+            return handle_task_request(emulator.task_emulation(), op, req)
+        except (TaskEmulationError, TypeError, ValueError) as exc:
+            raise ControlRequestError(str(exc)) from None
+    return serve
+
+
+for _name in TASK_OPS:  # served by sim/task_emulation.py
+    CONTROL_OPS[_name] = ControlOp(_name, _TASK_DOCS[_name], _task_op(_name))
 
 #: What a black box's operator port serves: a person's hands on the plane (sim/emulated_hand.py EmulatedHand).
 OPERATOR_OPS = tuple(name for name, op in CONTROL_OPS.items() if op.operator)

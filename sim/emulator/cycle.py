@@ -205,6 +205,9 @@ class EmulatorCycle:
             hand.before_cycle()  # the demonstrator's pushes for this cycle's physics steps
         if planing is not None and planing.active:
             planing.before_cycle()  # the blade's forces for this cycle's physics steps
+        task = self.task
+        if task is not None and task.active:
+            task.before_cycle()  # the skill task's ball steps with the arm as it stands
         wire = self.krc.advance(self._sent_sim_s if lockstep else t0)
         if self._ft_truth is not None:
             # A fresh array each cycle: the sensor's server thread reads it

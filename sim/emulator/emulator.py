@@ -23,6 +23,7 @@ from sim.emulator.cycle_timing import TimingRing
 from sim.faults import FaultConfig, FaultConfigError, FaultyPath
 from sim.krc import Krc
 from sim.planing_emulation import PlaningEmulation
+from sim.task_emulation import TASKS, TaskEmulation
 
 #: Linux IP_RECVERR: ICMP errors of unconnected UDP sends are reported on the
 #: socket (ECONNREFUSED on the next receive) instead of being dropped.
@@ -35,7 +36,8 @@ def default_physics(scene: str):
         from sim.arm_physics import ArmPhysics
     except ImportError as exc:
         raise EmulatorError(f"the MuJoCo arm physics (sim.arm_physics) is not available: {exc}") from None
-    return ArmPhysics(scene=scene, timestep_s=0.001)
+    # The skill tasks' scenes: the arm without a board; their balls are sim/task_emulation.py's.
+    return ArmPhysics(scene="bare" if scene in TASKS else scene, timestep_s=0.001)
 
 
 def _start_ft_device(config: EmulatorConfig, wrench_source, clock):
@@ -124,6 +126,9 @@ class Emulator(EmulatorCycle):
         self._stop_requested = False
         self.wall_time_s = 0.0
         self.hand = None  # sim.emulated_hand.EmulatedHand, made on the first hand op
+        self.task = None  # sim.task_emulation.TaskEmulation, made on the first task op (or by a task scene)
+        if config.scene in TASKS:
+            self.task_emulation()
 
     def _ft_clock_s(self) -> float:
         return self._sent_sim_s if self.config.lockstep else self.krc.sim_time_s
@@ -149,6 +154,13 @@ class Emulator(EmulatorCycle):
         if self.planing is None:
             self.planing = PlaningEmulation(self.physics, pan=self.balance.pan if self.balance else None)
         return self.planing
+
+    def task_emulation(self) -> TaskEmulation:
+        """The skill task's ball (ball-in-a-cup, basketball) on the arm, made on the first task request."""
+        if self.task is None:
+            default = self.config.scene if self.config.scene in TASKS else None
+            self.task = TaskEmulation(self.physics, default, self.config.task_environment)
+        return self.task
 
     def emulated_hand(self) -> EmulatedHand:
         """The virtual demonstrator's hand (sim/emulated_hand.py), made on the first hand op."""

@@ -29,7 +29,7 @@ class _StandIn:
 
 
 def test_an_unknown_op_is_refused_naming_every_op():
-    with pytest.raises(ControlRequestError, match="unknown op 'warp'; known: ping, push, .*, board_save$"):
+    with pytest.raises(ControlRequestError, match="unknown op 'warp'; known: ping, push, .*, board_save, task_begin, task_end, task_state$"):
         serve_control_request(_StandIn(False), {"op": "warp"})
 
 

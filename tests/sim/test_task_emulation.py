@@ -1,0 +1,85 @@
+"""The emulator's skill-task ball (sim/task_emulation.py) against the in-process tasks (sim/tasks)."""
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from appliance.trials.skill_tasks import RolloutRequest, demonstration_dmp, new_physics, simulate
+from sim.task_emulation import TaskEmulation, TaskEmulationError
+
+
+class _RecordedArm:
+    """The emulator's arm as the ball sees it: joints and joint velocities (7,), replayed from a trace."""
+
+    def __init__(self, q0):
+        self.data = SimpleNamespace(qpos=np.array(q0, dtype=float), qvel=np.zeros(7))
+        self.sim_time_s = 0.0
+
+
+def _drive(emulation: TaskEmulation, arm: _RecordedArm, trace) -> None:
+    """One cycle per step of the in-process rollout, the arm at its state after each step (the
+    ball steps one cycle behind: T + 1 cycles record T steps)."""
+    emulation.before_cycle()
+    for k in range(len(trace.times)):
+        arm.data.qpos[:] = trace.q[k]
+        arm.data.qvel[:] = trace.qd[k]
+        emulation.before_cycle()
+
+
+def _retrace(task, parameter, environment):
+    request = RolloutRequest(task, demonstration_dmp(task).weights, parameter, environment, seed=3)
+    trace, score = simulate(request, new_physics(task, environment))
+    arm = _RecordedArm(trace.setpoints[0])
+    emulation = TaskEmulation(arm)
+    emulation.begin(task, parameter, environment, seed=3, duration_s=len(trace.times) * 0.001)
+    _drive(emulation, arm, trace)
+    assert not emulation.active  # the duration recorded, then it stopped
+    ball = emulation.ball_trajectory()
+    result = emulation.end()
+    assert result["task"] == task and result["environment"] == environment
+    return trace, score, np.linalg.norm(ball - trace.ball_position, axis=1), result
+
+
+def test_the_ball_in_the_cup_on_a_recorded_arm_motion_retraces_the_in_process_rollout():
+    # The arm is copied in (its motion given) instead of stepped with the ball: measured 0.8 mm
+    # at most over the 3 s swing, the same crossing and the same score.
+    trace, score, error_m, result = _retrace("ball-in-a-cup", 37.0, 2)
+    assert error_m.max() < 1.5e-3
+    assert result["reward"] == pytest.approx(score.reward, abs=1e-3) and result["success"] == score.success
+    assert result["info"]["crossing_distance_m"] == pytest.approx(score.info["crossing_distance_m"], abs=1e-3)
+
+
+def test_the_thrown_ball_on_a_recorded_arm_motion_leaves_the_holder_as_in_process():
+    # The thrown ball rides the holder through a stiff contact, where MuJoCo's iterative solver
+    # (warm-started from a different history here) leaves differences of a few millimetres by the
+    # release (measured 4.3 mm at 0.4 s); 1.5 m of flight turns them into centimetres at the rim
+    # (measured 4.3 cm). So: the same release within 6 mm, the same rim crossing within 8 cm.
+    trace, score, error_m, result = _retrace("basketball", 180.0, 1)
+    assert error_m[:600].max() < 6e-3
+    assert result["info"]["crossing_x_m"] == pytest.approx(score.info["crossing_x_m"], abs=0.08)
+    assert result["success"] == score.success
+
+
+def test_a_drag_change_reaches_the_emulated_ball():
+    task, parameter = "basketball", 180.0
+    request = RolloutRequest(task, demonstration_dmp(task).weights, parameter, 1, seed=0)
+    trace, _ = simulate(request, new_physics(task, 1))
+    landing = []
+    for environment in (1, 5):
+        arm = _RecordedArm(trace.setpoints[0])
+        emulation = TaskEmulation(arm)
+        emulation.begin(task, parameter, environment, seed=0, duration_s=2.0)
+        _drive(emulation, arm, trace)
+        landing.append(emulation.end()["info"]["crossing_x_m"])
+    assert landing[1] < landing[0] - 0.01  # thicker air, shorter throw
+
+
+def test_bad_task_requests_are_refused_with_the_reason():
+    emulation = TaskEmulation(_RecordedArm(np.zeros(7)))
+    for args, message in ((("darts",), "unknown task"), (("ball-in-a-cup", 37.0, 9), "environment must be 1-5"),
+                          (("ball-in-a-cup", 300.0), "string length"), (("basketball", 20.0), "basket at"),
+                          (("ball-in-a-cup", 37.0, 1, 0, 99.0), "duration_s")):
+        with pytest.raises(TaskEmulationError, match=message):
+            emulation.begin(*args)
+    with pytest.raises(TaskEmulationError, match="no task rollout"):
+        emulation.end()
