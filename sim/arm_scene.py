@@ -9,7 +9,9 @@ import numpy as np
 from sim.kinematics import JOINT_COUNT
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
-SCENES = {"planing": "scene_planing.xml", "bare": "scene_bare.xml"}
+# The skill tasks' scenes are the bare arm's: their balls are sim/task_emulation.py's, beside it.
+SCENES = {"planing": "scene_planing.xml", "bare": "scene_bare.xml", "ball-in-a-cup": "scene_bare.xml",
+          "basketball": "scene_bare.xml"}
 
 
 class ArmPhysicsError(ValueError):

@@ -37,6 +37,13 @@ TASK_OPS = ("task_begin", "task_end", "task_state")
 ARM_ARMATURE_KG_M2 = 1.0e4
 
 
+def home_q(task: str) -> np.ndarray:
+    """The task's rest pose (7,) rad, where the emulator's arm starts in the task's scene."""
+    if task == ball_in_cup.TASK_NAME:
+        return ball_in_cup.cup_joint_angles(np.array([ball_in_cup.HOME_CUP_YZ_M]))[0]
+    return basketball.HOME_Q_RAD.copy()
+
+
 class TaskEmulationError(ValueError):
     """A bad task request (unknown task, environment, parameter; no rollout armed)."""
 

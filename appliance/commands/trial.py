@@ -2,19 +2,25 @@
 ball-in-a-cup and basketball tasks in MuJoCo (thesis chapters 5 and 6).
 
     appliance trial incremental|active|transfer|dr --task ball-in-a-cup|basketball
-        [--env N] [--source-env N --target-env M] [--target simulation|operator]
+        [--env N] [--source-env N --target-env M] [--target simulation|emulator|operator]
         [--seed S] [--start L] [--budget K] [--replications R] [--repeats N] [--runs N]
         [--updates N] [--target-samples N] [--range MIN MAX] [--criterion C] [--new] [--data-dir DIR]
 
 Every rollout and database entry is stored in the session store as it happens; progress
 goes to stderr, the report's path (JSON; SVG/PNG figures beside it) to stdout. Killed or
 interrupted, the same command resumes the trial where it stopped (--new starts a fresh
-one). With --target operator, each target rollout of a transfer trial waits for the
-operator: run it on the robot, then type the outcome (y, or n with the miss distance in cm).
+one). A transfer trial's target rollouts run in MuJoCo in this process (--target simulation),
+or on the robot over FRI through the checked motions (appliance/trials/robot_rollout.py):
+--target emulator runs them on the lockstep emulator, which scores the ball's flight (the
+emulator's task scene, sim/task_emulation.py); --target operator runs each one on the
+configured robot after the operator presses Enter, then the operator types the outcome (y,
+or n with the miss distance in cm). A rollout the safety limits refuse is a failed rollout,
+the refusal said; nothing moves.
 """
 from __future__ import annotations
 
 import argparse
+import copy
 import sys
 
 from appliance.config import resolve_data_dir
@@ -39,8 +45,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         help="transfer: where the source model is learned (default 2)")
     parser.add_argument("--target-env", type=int, default=None, dest="target_environment",
                         help="transfer: the target environment (default 1)")
-    parser.add_argument("--target", choices=("simulation", "operator"), default=None,
-                        help="transfer: target rollouts in MuJoCo (default) or on the robot, judged by the operator")
+    parser.add_argument("--target", choices=("simulation", "emulator", "operator"), default=None,
+                        help="transfer: target rollouts in MuJoCo (default), on the emulator over FRI (scored by "
+                             "it), or on the robot over FRI, each confirmed and judged by the operator")
     parser.add_argument("--seed", type=int, default=None)
     parser.add_argument("--start", type=float, default=None, help="start task parameter in cm (default 37 / 180)")
     parser.add_argument("--budget", type=int, default=None, help="rollouts per policy search (default 100; dr 60)")
@@ -79,8 +86,11 @@ def run(args: argparse.Namespace) -> int:
     options["grid_range"] = args.grid_range
     settings = make_settings(args.kind, **options)
     data_dir = resolve_data_dir(args.data_dir)
-    outcome = run_trial(data_dir, args.kind, settings, new=args.new, progress=_say,
-                        operator=_operator_prompt(data_dir) if getattr(settings, "target", "") == "operator" else None)
+    target = getattr(settings, "target", "simulation")
+    if target == "simulation":
+        outcome = run_trial(data_dir, args.kind, settings, new=args.new, progress=_say)
+    else:
+        outcome = _run_on_robot(args, settings, data_dir, target)
     if outcome.status != "complete":
         return 1
     print(outcome.report_path)
@@ -91,11 +101,45 @@ def _say(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
+def _run_on_robot(args, settings, data_dir, target: str):
+    """The target rollouts on the robot: the lockstep emulator (its clock held, so the trial
+    is reproducible) unless a KRC is configured."""
+    from appliance.service import Appliance
+    from appliance.trials.robot_rollout import RobotRollouts, limits_refusal
+
+    config = copy.deepcopy(args.app_config)
+    if config.robot.hardware == "emulator":
+        config.emulator.scene = settings.task  # the bare arm with the task's ball (sim/task_emulation.py)
+    refusal = limits_refusal(settings.task, config.limits)
+    if refusal:
+        _say(f"warning: {refusal}")
+    with Appliance(config, data_dir, lockstep=True, hold_clock=True) as app:
+        app.set_mode("hold")
+        app.wait_connected(30.0)
+        prompt = _operator_prompt(data_dir)
+
+        def bind(context):
+            if target == "emulator":
+                return RobotRollouts(app, "emulator", say=_say)
+            return RobotRollouts(app, "operator", confirm=_confirm(context), ask=prompt(context), say=_say)
+        return run_trial(data_dir, args.kind, settings, new=args.new, progress=_say, operator=bind)
+
+
+def _confirm(context):
+    def confirm(request: RolloutRequest, seq: int, phase: str) -> None:
+        print(f"target rollout {seq + 1} ({phase}): {request.task} at {request.parameter} cm - the arm is at its "
+              "start: press Enter to run it", file=sys.stderr, flush=True)
+        if not sys.stdin.readline():
+            raise UserError(f"no more input: trial {context.trial.id} waits at rollout {seq + 1}; "
+                            "run the same command again to resume")
+    return confirm
+
+
 def _operator_prompt(data_dir):
     def bind(context):
         def ask(request: RolloutRequest, seq: int, phase: str):
-            print(f"target rollout {seq + 1} ({phase}): {request.task} at {request.parameter} cm - run it on the "
-                  f"robot, then enter the outcome: {EXPECTED}", file=sys.stderr, flush=True)
+            print(f"target rollout {seq + 1} ({phase}): {request.task} at {request.parameter} cm - the robot ran it: "
+                  f"enter the outcome: {EXPECTED}", file=sys.stderr, flush=True)
             while True:
                 line = sys.stdin.readline()
                 if not line:

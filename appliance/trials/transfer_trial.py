@@ -9,8 +9,11 @@
    add it to DB_t and re-solve V_t = V_0 + V_N Lambda_N with the source orders (c_Y
    weighting); g_t after each target sample, up to `target_samples` (thesis: 1 and 2).
 4. Target-only incremental learning (GPDMP_r): the same DB_t fitted alone, g_t.
-The target is another MuJoCo environment in this process ("simulation"), or the robot with
-an operator who confirms each target rollout and enters its outcome ("operator").
+The target is another MuJoCo environment in this process ("simulation"); the emulator over the
+real FRI path ("emulator": each target rollout executed on the emulated arm through the checked
+motions, its outcome scored by the emulator's task ball, appliance/trials/robot_rollout.py); or
+the robot ("operator": the operator confirms each target rollout, the appliance executes it the
+same way, the operator enters its outcome).
 Domain randomisation, the other baseline, is its own trial (dr_trial.py).
 """
 from __future__ import annotations
@@ -27,7 +30,7 @@ from appliance.trials.skill_tasks import RolloutRequest, definition
 from appliance.trials.trial_runner import TrialContext, initial_policy, start_and_grid, walk_outward
 
 KIND = "transfer"
-TARGETS = ("simulation", "operator")
+TARGETS = ("simulation", "emulator", "operator")
 
 
 @dataclass(frozen=True)
@@ -35,7 +38,7 @@ class TransferSettings:
     task: str = "ball-in-a-cup"
     source_environment: int = 2          # thesis: GPDMP^2_s, air 1.5 kg/m^3
     target_environment: int = 1          # the real air (1.2 kg/m^3)
-    target: str = "simulation"
+    target: str = "simulation"          # or "emulator" / "operator": rollouts on the robot (TARGETS)
     start: float | None = None
     seed: int = 0
     budget: int = 100
@@ -68,7 +71,9 @@ def run(context: TrialContext, settings: TransferSettings) -> dict:
     s = settings
     d = definition(s.task)
     grid = np.array(s.grid)
-    operator = s.target == "operator"
+    operator = s.target != "simulation"   # target rollouts on the robot, through the context's operator
+    if operator:
+        context.target_source = s.target
     source_env, target_env = s.source_environment, s.target_environment
     learner_settings = LearnerSettings(budget=s.budget, criterion=s.criterion)
 

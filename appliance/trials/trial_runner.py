@@ -68,6 +68,7 @@ class TrialControl:
 
 
 # operator(request, seq, phase) -> RolloutResult: a target rollout run by the robot and judged by a person
+# (or by the emulator's task ball: appliance/trials/robot_rollout.py)
 OperatorOutcome = Callable[[RolloutRequest, int, str], RolloutResult]
 
 
@@ -103,6 +104,7 @@ class TrialContext:
         self.runner = runner
         self.operator = operator
         self.listener = listener
+        self.target_source = "operator"  # how a rollout `operator` answered is stored: "operator" or "emulator"
         self._stored = {r.seq: r for r in store.rollouts(trial.id)}
         self._samples = {s["seq"]: s for s in store.samples(trial.id)}
         self._events = {e["seq"]: e for e in store.events(trial.id)}
@@ -157,7 +159,7 @@ class TrialContext:
                 for seq, request in missing:
                     self.control.check()
                     outcomes.append(self.operator(request, seq, phase))
-                    self._record(seq, phase, request, outcomes[-1], "operator")
+                    self._record(seq, phase, request, outcomes[-1], self.target_source)
                     results[seq] = outcomes[-1]
             else:
                 for (seq, request), result in zip(missing, self.runner([r for _, r in missing])):

@@ -32,9 +32,11 @@ import numpy as np
 from appliance.sqlite_transaction import execute_committed, query
 from appliance.store import DATABASE_NAME, SessionStore, utc_now
 
-TRIAL_SCHEMA_VERSION = 1
+TRIAL_SCHEMA_VERSION = 2  # 2: a rollout's outcome may come from the emulator's task ball ("emulator")
 TRIAL_STATUSES = ("running", "complete", "failed")
-OUTCOME_SOURCES = ("simulation", "operator")
+OUTCOME_SOURCES = ("simulation", "emulator", "operator")
+_SOURCE_CHECK_V1 = "CHECK (source IN ('simulation', 'operator'))"
+_SOURCE_CHECK = "CHECK (source IN ('simulation', 'emulator', 'operator'))"
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS trial_schema (version INTEGER NOT NULL);
@@ -63,7 +65,7 @@ CREATE TABLE IF NOT EXISTS trial_rollouts (
     reward REAL NOT NULL,
     success INTEGER NOT NULL CHECK (success IN (0, 1)),
     info_json TEXT NOT NULL DEFAULT '{}',
-    source TEXT NOT NULL DEFAULT 'simulation' CHECK (source IN ('simulation', 'operator')),
+    source TEXT NOT NULL DEFAULT 'simulation' CHECK (source IN ('simulation', 'emulator', 'operator')),
     created_at TEXT NOT NULL,
     UNIQUE (trial_id, seq)
 );
@@ -149,6 +151,21 @@ class TrialStore:
         elif rows[0][0] > TRIAL_SCHEMA_VERSION:
             raise TrialStoreError(f"trial tables have schema version {rows[0][0]}, newer than this software's "
                                   f"{TRIAL_SCHEMA_VERSION}")
+        elif rows[0][0] < 2:
+            self._migrate_to_2()
+
+    def _migrate_to_2(self) -> None:
+        """Version 1's rollouts allowed the sources simulation and operator only: SQLite cannot
+        change a CHECK, so the table is rebuilt with its rows, in one transaction."""
+        sql = self._conn.execute("SELECT sql FROM sqlite_master WHERE type = 'table' AND name = 'trial_rollouts'"
+                                 ).fetchone()[0]
+        rebuilt = sql.replace(_SOURCE_CHECK_V1, _SOURCE_CHECK).replace("trial_rollouts", "trial_rollouts_v2", 1)
+        with self._lock:
+            self._conn.executescript(
+                f"BEGIN;\n{rebuilt};\nINSERT INTO trial_rollouts_v2 SELECT * FROM trial_rollouts;\n"
+                "DROP TABLE trial_rollouts;\nALTER TABLE trial_rollouts_v2 RENAME TO trial_rollouts;\n"
+                "CREATE INDEX IF NOT EXISTS trial_rollouts_trial ON trial_rollouts(trial_id, seq);\n"
+                "UPDATE trial_schema SET version = 2;\nCOMMIT;")
 
     def close(self) -> None:
         with self._lock:

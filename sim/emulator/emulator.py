@@ -24,6 +24,7 @@ from sim.faults import FaultConfig, FaultConfigError, FaultyPath
 from sim.krc import Krc
 from sim.planing_emulation import PlaningEmulation
 from sim.task_emulation import TASKS, TaskEmulation
+from sim.task_emulation import home_q as task_home_q
 
 #: Linux IP_RECVERR: ICMP errors of unconnected UDP sends are reported on the
 #: socket (ECONNREFUSED on the next receive) instead of being dropped.
@@ -36,8 +37,7 @@ def default_physics(scene: str):
         from sim.arm_physics import ArmPhysics
     except ImportError as exc:
         raise EmulatorError(f"the MuJoCo arm physics (sim.arm_physics) is not available: {exc}") from None
-    # The skill tasks' scenes: the arm without a board; their balls are sim/task_emulation.py's.
-    return ArmPhysics(scene="bare" if scene in TASKS else scene, timestep_s=0.001)
+    return ArmPhysics(scene=scene, timestep_s=0.001)
 
 
 def _start_ft_device(config: EmulatorConfig, wrench_source, clock):
@@ -58,6 +58,8 @@ class Emulator(EmulatorCycle):
         self.config = config
         self.cycle_s = config.cycle_ms / 1000.0
         self.physics = physics if physics is not None else default_physics(config.scene)
+        if physics is None and config.scene in TASKS:
+            self.physics.reset(task_home_q(config.scene))  # the arm starts where the task's rollouts do
         self.krc = Krc(self.physics, config.krc_config())
         self.remote = (config.remote[0], int(config.remote[1]))
         self.msr_path = FaultyPath(config.msr_faults)
