@@ -121,7 +121,7 @@ class PanelJobs:
         from appliance.trials.trial_service import TrialService
 
         if getattr(self, "_trials", None) is None:
-            self._trials = TrialService(self.data_dir)
+            self._trials = TrialService(self.data_dir, app=self)
         return self._trials
 
     # --- previews and boards ----------------------------------------------------

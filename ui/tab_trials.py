@@ -4,7 +4,8 @@ ball-in-a-cup and basketball tasks (the appliance's TrialService, ``api.trials``
 Choose task, method and environments; start, pause, resume, stop; watch the reward of every
 rollout and the latest evaluation of the model over the task-parameter range; see the latest
 rollout replayed in the 3D view (arm, cup or holder, ball; beside the live robot); and, for
-target rollouts on the robot, enter each outcome in the dialog that opens.
+target rollouts on the robot, confirm each at its start pose ("Run it") and enter its outcome
+in the dialog that opens (target "emulator": the emulator scores them).
 """
 from __future__ import annotations
 
@@ -105,7 +106,7 @@ class TrialsTab:
                 self.environment = gui.add_dropdown("Environment", ENVIRONMENTS)
                 self.source = gui.add_dropdown("Source env", ENVIRONMENTS, initial_value="2")
                 self.target_env = gui.add_dropdown("Target env", ENVIRONMENTS)
-                self.target = gui.add_dropdown("Target", ("simulation", "operator"))
+                self.target = gui.add_dropdown("Target", ("simulation", "emulator", "operator"))
                 self.seed = gui.add_number("Seed", 0, min=0, step=1)
                 self.budget = gui.add_number("Budget / search", 0, min=0, step=1, hint="0: the method's default")
                 self.replications = gui.add_number("Replications", 1, min=1, step=1)
@@ -197,10 +198,15 @@ class TrialsTab:
         if pending is None or self._modal is not None or not self.ctx.has_control:
             return
         gui = self.ctx.client.gui
+        if pending.stage == "confirm":
+            self._ask_to_run(pending)
+            return
         modal = gui.add_modal(f"Outcome of target rollout {pending.seq + 1}")
+        ran = self.service.app is not None
         with modal:
-            gui.add_markdown(f"Run rollout {pending.seq + 1} ({pending.phase}) of {pending.task} at "
-                             f"**{pending.parameter}** cm on the robot, then enter what happened.")
+            gui.add_markdown(f"{'The robot ran' if ran else 'Run'} rollout {pending.seq + 1} ({pending.phase}) of "
+                             f"{pending.task} at **{pending.parameter}** cm{'' if ran else ' on the robot'}: "
+                             "enter what happened.")
             distance = gui.add_number("Miss distance (cm)", 0.0, min=0.0, max=500.0, step=0.5,
                                       hint="0: not measured")
             error = gui.add_markdown("")
@@ -220,6 +226,26 @@ class TrialsTab:
         ball_in.on_click(self.ctx.controlled(lambda: enter("y")))
         missed.on_click(self.ctx.controlled(
             lambda: enter("n" if float(distance.value) <= 0 else f"n {float(distance.value)}")))
+
+    def _ask_to_run(self, pending) -> None:
+        """The arm is at the target rollout's start: the operator's go before it moves."""
+        gui = self.ctx.client.gui
+        modal = gui.add_modal(f"Run target rollout {pending.seq + 1}?")
+        with modal:
+            gui.add_markdown(f"The arm is at the start of rollout {pending.seq + 1} ({pending.phase}) of "
+                             f"{pending.task} at **{pending.parameter}** cm. Clear the workspace, then run it.")
+            run = gui.add_button("Run it", color="green")
+        self._modal = modal
+
+        def go() -> None:
+            modal.close()
+            self._modal = None
+            try:
+                self.service.confirm_rollout()
+            except UserError:
+                pass  # the trial stopped meanwhile: nothing waits any more
+
+        run.on_click(self.ctx.controlled(go))
 
     def _replay_latest(self) -> None:
         request = self.service.latest_rollout()

@@ -4,7 +4,11 @@ dialog for target rollouts on the robot.
 
 The panel's Trials tab calls only this object (``Appliance.trials``); every trial goes
 through trial_session.run_trial, exactly as ``appliance trial`` runs it, so what the panel
-starts the CLI can resume and the other way round.
+starts the CLI can resume and the other way round. With the appliance attached (``app``), a
+transfer trial's target rollouts run on its robot (appliance/trials/robot_rollout.py): on
+the emulator, scored by it (target "emulator"); with target "operator" each waits for the
+operator's confirmation at its start pose (the dialog's "Run it"), runs, and then waits
+for the outcome.
 """
 from __future__ import annotations
 
@@ -43,6 +47,7 @@ class PendingOutcome:
     phase: str
     task: str
     parameter: float | tuple
+    stage: str = "outcome"  # "confirm": the arm is at the rollout's start, waiting for "run it"
 
 
 @dataclass(frozen=True)
@@ -67,8 +72,9 @@ class RolloutPoint:
 
 
 class TrialService:
-    def __init__(self, data_dir: str | Path):
+    def __init__(self, data_dir: str | Path, app=None):
         self.data_dir = Path(data_dir)
+        self.app = app  # appliance.service.Appliance: target rollouts on its robot
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._control: TrialControl | None = None
@@ -181,14 +187,24 @@ class TrialService:
         pending = self._pending
         if pending is None:
             raise UserError("no target rollout is waiting for an outcome")
+        if pending.stage == "confirm":
+            raise UserError(f"target rollout {pending.seq + 1} has not run yet: confirm it first")
         self._answer = parse_outcome(text, pending.task)
+        self._answered.set()
+
+    def confirm_rollout(self) -> None:
+        """The operator's go for the target rollout waiting at its start pose."""
+        pending = self._pending
+        if pending is None or pending.stage != "confirm":
+            raise UserError("no target rollout is waiting to run")
         self._answered.set()
 
     # --- the trial thread ---------------------------------------------------------------------
     def _run(self, kind: str, settings, new: bool) -> None:
         try:
             outcome = run_trial(self.data_dir, kind, settings, new=new, progress=self._say, control=self._control,
-                                operator=self._operator, listener=self._rollout_done, on_start=self._started)
+                                operator=self._target(settings), listener=self._rollout_done,
+                                on_start=self._started)
             self._set(state=outcome.status, report_path=str(outcome.report_path or ""),
                       message=f"trial {outcome.trial_id} {outcome.status}")
         except UserError as error:
@@ -225,21 +241,51 @@ class TrialService:
         current["successes"].append(result.success)
         self._evaluation = current
 
-    def _operator(self, context):
-        def ask(request: RolloutRequest, seq: int, phase: str) -> RolloutResult:
-            self._answered.clear()
-            self._answer = None
-            self._pending = PendingOutcome(context.trial.id, seq, phase, request.task, request.parameter)
+    def _target(self, settings):
+        """operator(context) of run_trial: how target rollouts run and are judged."""
+        target = getattr(settings, "target", "simulation")
+        if target == "simulation":
+            return None
+        if self.app is None:
+            if target == "emulator":
+                raise UserError("target emulator needs the appliance's emulator: start the trial from its panel")
+            return self._operator
+        from appliance.trials.robot_rollout import RobotRollouts
+
+        if target == "emulator":
+            return lambda context: RobotRollouts(self.app, "emulator", say=self._say)
+        return lambda context: RobotRollouts(self.app, "operator", confirm=self._confirm(context),
+                                             ask=self._operator(context, executed=True), say=self._say)
+
+    def _wait_for_operator(self, context, pending: PendingOutcome, message: str) -> None:
+        self._answered.clear()
+        self._answer = None
+        self._pending = pending
+        self._set(state="waiting for the operator", message=message)
+        self._answered.wait()
+        self._pending = None
+        context.control.check()        # a stop while waiting ends the trial here
+        self._set(state="running")
+
+    def _confirm(self, context):
+        def confirm(request: RolloutRequest, seq: int, phase: str) -> None:
             self._latest = request
-            self._set(state="waiting for the operator",
-                      message=f"target rollout {seq + 1} ({phase}) at {request.parameter}: run it, then enter the outcome")
-            self._answered.wait()
-            self._pending = None
-            context.control.check()        # a stop while waiting ends the trial here
+            self._wait_for_operator(context, PendingOutcome(context.trial.id, seq, phase, request.task,
+                                                            request.parameter, "confirm"),
+                                    f"target rollout {seq + 1} ({phase}) at {request.parameter}: the arm is at its "
+                                    "start, run it?")
+        return confirm
+
+    def _operator(self, context, executed: bool = False):
+        def ask(request: RolloutRequest, seq: int, phase: str) -> RolloutResult:
+            self._latest = request
+            what = "the robot ran it: enter the outcome" if executed else "run it, then enter the outcome"
+            self._wait_for_operator(context, PendingOutcome(context.trial.id, seq, phase, request.task,
+                                                            request.parameter),
+                                    f"target rollout {seq + 1} ({phase}) at {request.parameter}: {what}")
             answer = self._answer
             with SessionStore(self.data_dir) as store:
                 record_outcome(store, context.trial.session_id, context.trial.id, seq, answer, operator="panel")
-            self._set(state="running")
             return answer
         return ask
 

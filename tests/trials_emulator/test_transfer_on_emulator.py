@@ -1,0 +1,88 @@
+"""Transfer trials with target "emulator": target rollouts executed on the lockstep emulator in its
+own process over real FRI/UDP and the CAN bus (socketcand), through the checked motions, scored by
+the emulator's task ball (sim/task_emulation.py)."""
+import dataclasses
+import time
+
+import numpy as np
+import pytest
+
+from appliance.config import Config
+from appliance.service import Appliance
+from appliance.trials.robot_rollout import RobotRollouts, joint_trajectory
+from appliance.trials.skill_tasks import RolloutRequest, demonstration_dmp, run_rollout
+from appliance.trials.trial_session import make_settings, run_trial
+from appliance.trials.trial_store import TrialStore
+from drivers.fri.codec import frame_to_matrix
+
+TASK = "ball-in-a-cup"
+#: The LWR's own ceilings (drivers/fri/safety.py): the default limits (0.6 m/s) refuse any swing.
+FAST_LIMITS = dict(max_speed_m_s=2.0, max_acceleration_m_s2=20.0, max_angular_speed_rad_s=6.0, max_step_m=0.002,
+                   max_step_rad=0.006, link_loss_timeout_s=1.0, watchdog_timeout_s=0.5)
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    cfg = Config()
+    cfg.robot.listen_port = 0
+    cfg.emulator.control_port = 0
+    cfg.emulator.scene = TASK
+    cfg.limits = dataclasses.replace(cfg.limits, **FAST_LIMITS)
+    with Appliance(cfg, tmp_path_factory.mktemp("appliance"), lockstep=True, hold_clock=True) as appliance:
+        appliance.set_mode("hold")
+        appliance.wait_connected(30.0)
+        yield appliance
+
+
+def _slow_swing(seed: int = 3) -> RolloutRequest:
+    # Half the demonstration's forcing: a smaller swing (peak 1.3 m/s) that the limits let run.
+    return RolloutRequest(TASK, demonstration_dmp(TASK).weights * 0.5, 37.0, 1, seed)
+
+
+def test_a_target_rollout_runs_over_fri_and_the_emulator_scores_the_ball(app):
+    rollouts = RobotRollouts(app, "emulator")
+    request = _slow_swing()
+    started = time.perf_counter()
+    result = rollouts(request, 0, "target walk")
+    elapsed = time.perf_counter() - started
+    assert "refused" not in result.info and "aborted" not in result.info, result.info
+    assert result.info["emulator_cycles"] == len(joint_trajectory(request)) - 1  # the ball steps a cycle behind
+    # The ball as the in-process task has it, but through the KRC's Cartesian impedance instead
+    # of its joint position law: measured 4 cm lower at the top of the swing, 4 cm off at the end.
+    in_process = run_rollout(request)
+    assert result.success == in_process.success
+    assert result.info["max_height_above_rim_m"] == pytest.approx(in_process.info["max_height_above_rim_m"], abs=0.06)
+    assert result.info["final_height_m"] == pytest.approx(in_process.info["final_height_m"], abs=0.06)
+    assert result.info["max_string_stretch"] < 0.01
+    # the arm ended where the rollout's last pose puts the cup (forward kinematics + the measured TCP offset)
+    q_end = app.recent_samples(0.01)["msr_jnt_pos"][-1]
+    assert np.allclose(q_end[[1, 3, 5]], joint_trajectory(request)[-1][[1, 3, 5]], atol=0.05)
+    print(f"BENCH emulator_target_rollout_s {elapsed:.2f} s")
+
+
+def test_a_rollout_the_limits_refuse_fails_with_the_refusal_and_nothing_moves(app):
+    before = frame_to_matrix(app.client.status().msr_cart_pos)
+    request = RolloutRequest(TASK, demonstration_dmp(TASK).weights, 37.0, 1, 0)  # peaks at 2.005 m/s
+    result = RobotRollouts(app, "emulator")(request, 1, "target walk")
+    assert not result.success and result.reward == 0.0
+    assert "motion refused" in result.info["refused"] and "max speed" in result.info["refused"]
+    after = frame_to_matrix(app.client.status().msr_cart_pos)
+    assert np.linalg.norm(after[:3, 3] - before[:3, 3]) < 1e-3
+
+
+def test_a_short_transfer_trial_with_target_emulator_stores_every_target_rollout_from_the_emulator(app, tmp_path):
+    settings = make_settings("transfer", task=TASK, grid=(36.0, 37.0), target="emulator", source_environment=2,
+                             target_environment=1, target_samples=1, budget=2, initial_budget=30, seed=4)
+    rollouts = RobotRollouts(app, "emulator")
+    outcome = run_trial(tmp_path, "transfer", settings, operator=lambda context: rollouts)
+    assert outcome.status == "complete"
+    with TrialStore(tmp_path) as store:
+        stored = store.rollouts(outcome.trial_id)
+    target = [r for r in stored if r.phase.startswith("target")]
+    assert target and all(r.source == "emulator" for r in target)
+    assert all(r.source == "simulation" for r in stored if not r.phase.startswith("target"))
+    # each target rollout either ran (the emulator's score) or was refused before it moved, said
+    assert all("emulator_cycles" in r.info or "motion refused" in r.info.get("refused", "") for r in target)
+    assert outcome.result["settings"]["target"] == "emulator"
+    print(f"target rollouts {len(target)}, ran {sum('emulator_cycles' in r.info for r in target)}, "
+          f"{rollouts.executed_s:.1f} s on the emulator")
