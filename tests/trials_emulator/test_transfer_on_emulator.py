@@ -2,7 +2,10 @@
 own process over real FRI/UDP and the CAN bus (socketcand), through the checked motions, scored by
 the emulator's task ball (sim/task_emulation.py)."""
 import dataclasses
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,10 +14,12 @@ from appliance.config import Config
 from appliance.service import Appliance
 from appliance.trials.robot_rollout import RobotRollouts, joint_trajectory
 from appliance.trials.skill_tasks import RolloutRequest, demonstration_dmp, run_rollout
+from appliance.trials.trial_service import TrialService
 from appliance.trials.trial_session import make_settings, run_trial
 from appliance.trials.trial_store import TrialStore
 from drivers.fri.codec import frame_to_matrix
 
+ROOT = Path(__file__).resolve().parents[2]
 TASK = "ball-in-a-cup"
 #: The LWR's own ceilings (drivers/fri/safety.py): the default limits (0.6 m/s) refuse any swing.
 FAST_LIMITS = dict(max_speed_m_s=2.0, max_acceleration_m_s2=20.0, max_angular_speed_rad_s=6.0, max_step_m=0.002,
@@ -86,3 +91,35 @@ def test_a_short_transfer_trial_with_target_emulator_stores_every_target_rollout
     assert outcome.result["settings"]["target"] == "emulator"
     print(f"target rollouts {len(target)}, ran {sum('emulator_cycles' in r.info for r in target)}, "
           f"{rollouts.executed_s:.1f} s on the emulator")
+
+
+def test_the_panel_service_runs_target_emulator_rollouts_on_its_appliance(app, tmp_path):
+    service = TrialService(tmp_path, app=app)
+    service.start("transfer", TASK, {"grid_range": (36, 37), "target": "emulator", "source_environment": 2,
+                                     "target_environment": 1, "target_samples": 1, "budget": 2, "initial_budget": 30,
+                                     "seed": 4})
+    status = service.wait(300.0)
+    assert status.state == "complete", status
+    assert service.pending_outcome() is None  # nobody was asked: the emulator judged every target rollout
+    with TrialStore(tmp_path) as store:
+        target = [r for r in store.rollouts(status.trial_id) if r.phase.startswith("target")]
+    assert target and all(r.source == "emulator" for r in target)
+
+
+@pytest.mark.slow  # 25 s (a fresh interpreter, the emulator's start, the source model): the run_trial tests above cover the path
+def test_appliance_trial_transfer_target_emulator_from_the_command_line(tmp_path):
+    config = tmp_path / "appliance.toml"
+    config.write_text("[robot]\nlisten_port = 0\n[emulator]\ncontrol_port = 0\n[panel]\nport = 0\n")
+    data_dir = tmp_path / "data"
+    run = subprocess.run([sys.executable, "-m", "appliance.cli", "--config", str(config), "--data-dir", str(data_dir),
+                          "trial", "transfer", "--task", TASK, "--target", "emulator", "--range", "36", "37",
+                          "--budget", "2", "--initial-budget", "30", "--target-samples", "1", "--seed", "4"],
+                         capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    # the default limits (0.6 m/s) refuse these swings: said at the start, and per rollout
+    assert "warning: the safety limits refuse the ball-in-a-cup demonstration" in run.stderr
+    assert Path(run.stdout.strip().splitlines()[-1]).is_file()
+    with TrialStore(data_dir) as store:
+        (trial,) = store.trials()
+        target = [r for r in store.rollouts(trial.id) if r.phase.startswith("target")]
+    assert target and all(r.source == "emulator" and "max speed" in r.info["refused"] for r in target)
