@@ -12,6 +12,7 @@ import pytest
 
 from appliance.config import Config
 from appliance.service import Appliance
+from appliance.trials.operator_outcome import parse_outcome
 from appliance.trials.robot_rollout import RobotRollouts, joint_trajectory
 from appliance.trials.skill_tasks import RolloutRequest, demonstration_dmp, run_rollout
 from appliance.trials.trial_service import TrialService
@@ -63,6 +64,28 @@ def test_a_target_rollout_runs_over_fri_and_the_emulator_scores_the_ball(app):
     q_end = app.recent_samples(0.01)["msr_jnt_pos"][-1]
     assert np.allclose(q_end[[1, 3, 5]], joint_trajectory(request)[-1][[1, 3, 5]], atol=0.05)
     print(f"BENCH emulator_target_rollout_s {elapsed:.2f} s")
+
+
+def test_with_target_operator_the_rollout_runs_after_the_confirmation_and_the_operator_judges_it(app):
+    events = []
+    request = _slow_swing(seed=5)
+
+    def confirm(request, seq, phase):
+        events.append(("confirm", seq, app.recent_samples(0.01)["msr_jnt_pos"][-1].copy()))
+
+    def ask(request, seq, phase):
+        events.append(("ask", seq, app.client.status().trajectory_state.name))
+        return parse_outcome("n 12", request.task)
+
+    result = RobotRollouts(app, "operator", confirm=confirm, ask=ask)(request, 7, "target walk")
+    assert [e[:2] for e in events] == [("confirm", 7), ("ask", 7)]
+    assert events[1][2] == "DONE"            # asked once the motion had run to its end
+    # confirmed with the arm at the rollout's start (the planar swing's joints A2, A3, A5)
+    assert np.allclose(events[0][2][[1, 3, 5]], joint_trajectory(request)[0][[1, 3, 5]], atol=0.03)
+    assert not result.success and result.info["miss_distance_cm"] == 12.0
+    refused = RobotRollouts(app, "operator", confirm=confirm, ask=ask)(
+        RolloutRequest(TASK, demonstration_dmp(TASK).weights, 37.0, 1, 0), 8, "target walk")
+    assert "max speed" in refused.info["refused"] and len(events) == 2  # nobody asked: nothing ran
 
 
 def test_a_rollout_the_limits_refuse_fails_with_the_refusal_and_nothing_moves(app):
