@@ -146,3 +146,39 @@ def test_appliance_trial_transfer_target_emulator_from_the_command_line(tmp_path
         (trial,) = store.trials()
         target = [r for r in store.rollouts(trial.id) if r.phase.startswith("target")]
     assert target and all(r.source == "emulator" and "max speed" in r.info["refused"] for r in target)
+
+
+def test_the_panel_service_asks_to_run_a_target_rollout_then_for_its_outcome(app, tmp_path):
+    import threading
+    from types import SimpleNamespace
+
+    from appliance.errors import UserError
+    from appliance.trials.trial_runner import TrialControl
+
+    service = TrialService(tmp_path, app=app)
+    with TrialStore(tmp_path) as store:
+        trial = store.create_trial("transfer", TASK, {"target": "operator"})
+    context = SimpleNamespace(trial=trial, control=TrialControl())
+    rollouts = RobotRollouts(app, "operator", confirm=service._confirm(context),
+                             ask=service._operator(context, executed=True))
+    results = []
+    worker = threading.Thread(target=lambda: results.append(rollouts(_slow_swing(seed=6), 3, "target walk")))
+    worker.start()
+    try:
+        deadline = time.monotonic() + 120
+        while (service.pending_outcome() is None or service.pending_outcome().stage != "confirm") \
+                and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert service.pending_outcome().stage == "confirm" and service.pending_outcome().seq == 3
+        with pytest.raises(UserError, match="has not run yet"):
+            service.enter_outcome("y")
+        service.confirm_rollout()
+        while (service.pending_outcome() is None or service.pending_outcome().stage != "outcome") \
+                and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert app.client.status().trajectory_state.name == "DONE"  # asked after the motion ran
+        service.enter_outcome("y")
+    finally:
+        service.stop()
+        worker.join(60)
+    assert results and results[0].success
