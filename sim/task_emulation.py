@@ -125,6 +125,8 @@ class TaskEmulation:
         string's pull act on the ball as they did in the arm's step (a copied state alone would
         shove the holder into the ball, a cycle late)."""
         r = self._rollout
+        if r is None or not self.active:
+            return
         scene = r["physics"].scene
         m, d = scene.model, scene.data
         arm_q, arm_qd, prev_q, prev_qd = self._arm_q, self._arm_qd, r["prev_q"], r["prev_qd"]

@@ -83,3 +83,23 @@ def test_bad_task_requests_are_refused_with_the_reason():
             emulation.begin(*args)
     with pytest.raises(TaskEmulationError, match="no task rollout"):
         emulation.end()
+
+
+def test_the_emulators_task_scene_starts_the_arm_at_the_tasks_rest_pose_and_serves_the_task_ops():
+    from sim.emulator import Emulator, EmulatorConfig
+    from sim.emulator.config import EmulatorError
+    from sim.emulator.control_ops import serve_control_request
+    from sim.task_emulation import home_q
+
+    config = EmulatorConfig(scene="ball-in-a-cup", task_environment=3, control_port=0, ft_port=None, balance=False)
+    with Emulator(config) as emulator:
+        assert np.allclose(emulator.physics.q_rad, home_q("ball-in-a-cup"))
+        state = serve_control_request(emulator, {"op": "task_begin", "seed": 1, "duration_s": 0.05})
+        assert (state["task"], state["environment"], state["parameter"]) == ("ball-in-a-cup", 3, [37.0])
+        for _ in range(60):
+            emulator.task.before_cycle()
+        result = serve_control_request(emulator, {"op": "task_end"})
+        assert result["cycles"] == 50 and result["reward"] == 0.0 and not result["success"]  # still hanging
+        assert result["info"]["final_height_m"] < -0.3
+    with pytest.raises(EmulatorError, match="task environment"):
+        EmulatorConfig(scene="basketball", task_environment=6)

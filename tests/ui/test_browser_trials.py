@@ -81,7 +81,7 @@ def test_robot_target_rollouts_are_judged_in_the_outcome_dialog(robot, panel_fac
     # limit, are refused before any dialog: tests/trials_emulator/test_transfer_on_emulator.py.)
     from appliance.trials.trial_service import TrialService
 
-    monkeypatch.setattr(robot, "_trials", TrialService(robot.data_dir))
+    monkeypatch.setattr(robot, "_trials", TrialService(robot.data_dir), raising=False)
     panel = panel_factory(robot)
     page = open_panel(browser_context_factory, panel.url)
     try:
