@@ -5,7 +5,7 @@ ball-in-a-cup: the bare arm with the task's ball, sim/task_emulation.py), the ap
 the clock as `appliance trial transfer --target emulator` does. Each rollout: the checks, the
 move back to the swing's start, the 3 s swing streamed over FRI, the ball scored by the
 emulator (appliance/trials/robot_rollout.py). The swing is half the demonstration's forcing
-(peak 1.3 m/s): the demonstration itself (2.005 m/s) is beyond the LWR's 2 m/s ceiling and is
+(peak 1.1 m/s): the demonstration itself (2.2 m/s) is beyond the LWR's 2 m/s ceiling and is
 refused without moving. Same-run baselines: the same rollout in-process (MuJoCo in C), and the
 emulator's own step cost of the task ball per FRI cycle (the ball's scene stepped once with the
 arm's state copied in).

@@ -4,7 +4,7 @@ ball-in-a-cup and basketball tasks (the appliance's TrialService, ``api.trials``
 Choose task, method and environments; start, pause, resume, stop; watch the reward of every
 rollout and the latest evaluation of the model over the task-parameter range; see the latest
 rollout replayed in the 3D view (arm, cup or holder, ball; beside the live robot); and, for
-target rollouts on the robot, confirm each at its start pose ("Run it") and enter its outcome
+target rollouts on the robot, confirm each before it moves ("Run it") and enter its outcome
 in the dialog that opens (target "emulator": the emulator scores them).
 """
 from __future__ import annotations
@@ -228,12 +228,12 @@ class TrialsTab:
             lambda: enter("n" if float(distance.value) <= 0 else f"n {float(distance.value)}")))
 
     def _ask_to_run(self, pending) -> None:
-        """The arm is at the target rollout's start: the operator's go before it moves."""
+        """The operator's go before the robot moves to the target rollout's start and runs it."""
         gui = self.ctx.client.gui
         modal = gui.add_modal(f"Run target rollout {pending.seq + 1}?")
         with modal:
-            gui.add_markdown(f"The arm is at the start of rollout {pending.seq + 1} ({pending.phase}) of "
-                             f"{pending.task} at **{pending.parameter}** cm. Clear the workspace, then run it.")
+            gui.add_markdown(f"The robot moves to the start of rollout {pending.seq + 1} ({pending.phase}) of "
+                             f"{pending.task} at **{pending.parameter}** cm and runs it. Clear the workspace first.")
             run = gui.add_button("Run it", color="green")
         self._modal = modal
 

@@ -13,7 +13,7 @@ one). A transfer trial's target rollouts run in MuJoCo in this process (--target
 or on the robot over FRI through the checked motions (appliance/trials/robot_rollout.py):
 --target emulator runs them on the lockstep emulator, which scores the ball's flight (the
 emulator's task scene, sim/task_emulation.py); --target operator runs each one on the
-configured robot after the operator presses Enter, then the operator types the outcome (y,
+configured robot (the move to its start, then the rollout) after the operator presses Enter, then the operator types the outcome (y,
 or n with the miss distance in cm). A rollout the safety limits refuse is a failed rollout,
 the refusal said; nothing moves.
 """
@@ -127,8 +127,8 @@ def _run_on_robot(args, settings, data_dir, target: str):
 
 def _confirm(context):
     def confirm(request: RolloutRequest, seq: int, phase: str) -> None:
-        print(f"target rollout {seq + 1} ({phase}): {request.task} at {request.parameter} cm - the arm is at its "
-              "start: press Enter to run it", file=sys.stderr, flush=True)
+        print(f"target rollout {seq + 1} ({phase}): {request.task} at {request.parameter} cm - press Enter and "
+              "the robot moves to its start and runs it", file=sys.stderr, flush=True)
         if not sys.stdin.readline():
             raise UserError(f"no more input: trial {context.trial.id} waits at rollout {seq + 1}; "
                             "run the same command again to resume")

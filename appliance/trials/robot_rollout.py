@@ -14,10 +14,10 @@ One rollout, through the checked-motion module (appliance/motion.py) like every 
 1. the whole trajectory is checked against the safety limits first (speed, acceleration,
    workspace, ...); a refusal is a failed rollout (reward 0) with the limit named in
    ``info["refused"]``, and nothing moves;
-2. a checked move to the trajectory's first pose, then the arm settles;
-3. the outcome's source is armed: on the emulator its task ball (control op ``task_begin``,
-   sim/task_emulation.py: the ball placed on the arm as it stands, the target environment's
-   air); on a real robot the operator confirms before anything moves (``confirm``);
+2. on a real robot the operator confirms before anything moves (``confirm``);
+3. a checked move to the trajectory's first pose, then the arm settles; on the emulator its
+   task ball is armed (control op ``task_begin``, sim/task_emulation.py: the ball placed on
+   the arm as it stands, in the target environment's air);
 4. the trajectory is streamed and watched every cycle (the link's checks: a stopped link or
    a latched force stop ends it, the robot holding: a failed rollout with ``info["aborted"]``);
 5. the outcome: the emulator scores the ball's flight with the in-process tasks' reward and
@@ -34,12 +34,13 @@ import numpy as np
 
 from appliance import motion
 from appliance.errors import UserError
-from appliance.motion import CheckedMotion, MotionError
+from appliance.motion import CheckedMotion, MotionError, MotionRefused
 from appliance.trials.skill_tasks import RolloutRequest, RolloutResult, demonstration_dmp, policy_path
 from drivers.fri.codec import frame_to_matrix
 from drivers.fri.safety import (LWR_MAX_ROTATIONAL_STIFFNESS_NM_RAD, LWR_MAX_TRANSLATIONAL_STIFFNESS_N_M,
                                 TrajectoryRejected, check_trajectory)
 from drivers.fri.trajectory import from_samples
+from sim.control import EmulatorControlError
 from sim.tasks import ball_in_cup, basketball
 from sim.tasks.scene import MODELS_DIR, SceneError
 
@@ -141,29 +142,33 @@ class RobotRollouts:
             check_trajectory(points, self.app.client.limits)
         except TrajectoryRejected as exc:
             return RolloutResult(0.0, False, {"refused": f"motion refused: {exc}"})
+        if self.judge == "operator" and self.confirm is not None:
+            self.confirm(request, seq, phase)  # before anything moves: the move to the start, then the rollout
         try:
             self.mover.move_to(frame_to_matrix(points["cart_pos"][0]), "the rollout's start")
             self.mover.settle()
         except MotionError as exc:
             return RolloutResult(0.0, False, {"refused": str(exc)})
-        if self.judge == "operator" and self.confirm is not None:
-            self.confirm(request, seq, phase)
         control = self.app.emulation.control() if self.judge == "emulator" else None
         if control is not None:
-            control.call("task_begin", task=request.task, parameter=np.atleast_1d(request.parameter).tolist(),
-                         environment=int(request.environment), seed=int(request.seed),
-                         duration_s=len(points) * PERIOD_S)
+            _ask_emulator(control, "task_begin", task=request.task,
+                          parameter=np.atleast_1d(request.parameter).tolist(), environment=int(request.environment),
+                          seed=int(request.seed), duration_s=len(points) * PERIOD_S)
         aborted = None
         try:
             end = motion.stream(self.app.client, points, what=f"target rollout {seq + 1}")
             if not end.done:
                 aborted = f"the rollout stopped early ({end.status.trajectory_state.name.lower()}); the robot holds"
+        except MotionRefused as exc:  # e.g. the arm not at the start after all: nothing moved
+            if control is not None:
+                _ask_emulator(control, "task_end")
+            return RolloutResult(0.0, False, {"refused": str(exc)})
         except MotionError as exc:
             aborted = str(exc)
         if control is None:
             result = self.ask(request, seq, phase)
         else:
-            outcome = control.call("task_end")
+            outcome = _ask_emulator(control, "task_end")
             result = RolloutResult(float(outcome["reward"]), bool(outcome["success"]),
                                    {**outcome["info"], "emulator_cycles": outcome["cycles"]})
         if aborted is not None:
@@ -179,3 +184,10 @@ class RobotRollouts:
         q = np.asarray(sample["msr_jnt_pos"][-1], dtype=float)
         T_tcp = frame_to_matrix(sample["msr_cart_pos"][-1])
         return np.linalg.inv(flange_poses(q)[0]) @ T_tcp
+
+
+def _ask_emulator(control, op: str, **args) -> dict:
+    try:
+        return control.call(op, **args)
+    except EmulatorControlError as exc:
+        raise UserError(f"the emulator's task ball: {op} failed: {exc}") from None

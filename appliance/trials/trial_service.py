@@ -7,7 +7,7 @@ through trial_session.run_trial, exactly as ``appliance trial`` runs it, so what
 starts the CLI can resume and the other way round. With the appliance attached (``app``), a
 transfer trial's target rollouts run on its robot (appliance/trials/robot_rollout.py): on
 the emulator, scored by it (target "emulator"); with target "operator" each waits for the
-operator's confirmation at its start pose (the dialog's "Run it"), runs, and then waits
+operator's confirmation before anything moves (the dialog's "Run it"), runs, and then waits
 for the outcome.
 """
 from __future__ import annotations
@@ -47,7 +47,7 @@ class PendingOutcome:
     phase: str
     task: str
     parameter: float | tuple
-    stage: str = "outcome"  # "confirm": the arm is at the rollout's start, waiting for "run it"
+    stage: str = "outcome"  # "confirm": waiting for "run it" before the robot moves
 
 
 @dataclass(frozen=True)
@@ -193,7 +193,7 @@ class TrialService:
         self._answered.set()
 
     def confirm_rollout(self) -> None:
-        """The operator's go for the target rollout waiting at its start pose."""
+        """The operator's go for the waiting target rollout: the robot moves to its start and runs it."""
         pending = self._pending
         if pending is None or pending.stage != "confirm":
             raise UserError("no target rollout is waiting to run")
@@ -272,8 +272,8 @@ class TrialService:
             self._latest = request
             self._wait_for_operator(context, PendingOutcome(context.trial.id, seq, phase, request.task,
                                                             request.parameter, "confirm"),
-                                    f"target rollout {seq + 1} ({phase}) at {request.parameter}: the arm is at its "
-                                    "start, run it?")
+                                    f"target rollout {seq + 1} ({phase}) at {request.parameter}: run it on the "
+                                    "robot?")
         return confirm
 
     def _operator(self, context, executed: bool = False):
