@@ -181,3 +181,22 @@ def test_the_panel_service_asks_to_run_a_target_rollout_then_for_its_outcome(app
         service.stop()
         worker.join(60)
     assert results and results[0].success
+
+
+def _fresh_rollout(data_dir) -> dict:
+    cfg = Config()
+    cfg.robot.listen_port = 0
+    cfg.emulator.control_port = 0
+    cfg.emulator.scene = TASK
+    cfg.limits = dataclasses.replace(cfg.limits, **FAST_LIMITS)
+    with Appliance(cfg, data_dir, lockstep=True, hold_clock=True) as appliance:
+        appliance.set_mode("hold")
+        appliance.wait_connected(30.0)
+        return RobotRollouts(appliance, "emulator")(_slow_swing(), 0, "target walk").info
+
+
+@pytest.mark.slow  # two fresh appliances and emulators: 25 s
+def test_the_emulated_target_rollout_is_reproducible_bit_for_bit(tmp_path):
+    # The appliance holds the lockstep clock: the same rollout from a fresh start gives the same ball.
+    first, second = _fresh_rollout(tmp_path / "a"), _fresh_rollout(tmp_path / "b")
+    assert "refused" not in first and first == second
