@@ -111,7 +111,7 @@ class TaskEmulation:
             "ball": np.zeros((n, 3)), "rim": np.zeros((n, 3)), "axis": np.zeros((n, 3)), "length": np.zeros(n),
             "start_sim_s": float(self.arm.sim_time_s), "primed": False,
             "prev_q": np.zeros(7), "prev_qd": np.zeros(7), "acc": np.zeros(scene.model.nv),
-            "force": np.zeros(scene.model.nv),
+            "force": np.zeros(scene.model.nv), "kv_over_kp": scene.kv / scene.kp,
         }
         if task == ball_in_cup.TASK_NAME:
             self._rollout["length_m"] = length_m
@@ -131,19 +131,18 @@ class TaskEmulation:
         m, d = scene.model, scene.data
         arm_q, arm_qd, prev_q, prev_qd = self._arm_q, self._arm_qd, r["prev_q"], r["prev_qd"]
         if r["primed"]:
-            qpos_adr, dof = scene.arm_qpos, scene.arm_dof
-            d.qpos[qpos_adr] = prev_q
+            dof = scene.arm_dof
+            d.qpos[scene.arm_qpos] = prev_q
             d.qvel[dof] = prev_qd
-            d.ctrl[:] = prev_q
-            d.qfrc_applied[dof] = 0.0
-            mujoco.mj_forward(m, d)
+            # actuators idle (kp (ctrl - q) - kv qd = 0): the applied force alone sets the arm's motion
+            d.ctrl[:] = prev_q + r["kv_over_kp"] * prev_qd
+            mujoco.mj_step1(m, d)  # positions and velocities: M, the bias and passive forces
             acc = r["acc"]
-            np.subtract(arm_qd, prev_qd, out=acc[dof])
-            acc[dof] /= m.opt.timestep
+            acc[dof] = (arm_qd - prev_qd) / m.opt.timestep
             force = r["force"]
             mujoco.mj_mulM(m, d, force, acc)  # the ball's block of M is its own: zero acceleration there
-            d.qfrc_applied[dof] = force[dof] + d.qfrc_bias[dof] - d.qfrc_passive[dof] - d.qfrc_actuator[dof]
-            mujoco.mj_step(m, d)
+            d.qfrc_applied[dof] = force[dof] + d.qfrc_bias[dof] - d.qfrc_passive[dof]
+            mujoco.mj_step2(m, d)  # the constraints (string, contacts) and the integration
             k, adr = r["k"], r["ball_adr"]
             r["ball"][k] = d.qpos[adr:adr + 3]
             physics = r["physics"]

@@ -41,23 +41,22 @@ def _retrace(task, parameter, environment):
 
 
 def test_the_ball_in_the_cup_on_a_recorded_arm_motion_retraces_the_in_process_rollout():
-    # The arm is copied in (its motion given) instead of stepped with the ball: measured 0.8 mm
-    # at most over the 3 s swing, the same crossing and the same score.
+    # The arm is copied in (its motion given: the acceleration that took it from one state to the
+    # next imposed) instead of stepped with the ball: measured 0.011 mm at most over the 3 s swing.
     trace, score, error_m, result = _retrace("ball-in-a-cup", 37.0, 2)
-    assert error_m.max() < 1.5e-3
-    assert result["reward"] == pytest.approx(score.reward, abs=1e-3) and result["success"] == score.success
-    assert result["info"]["crossing_distance_m"] == pytest.approx(score.info["crossing_distance_m"], abs=1e-3)
+    assert error_m.max() < 1e-4
+    assert result["reward"] == pytest.approx(score.reward, abs=1e-4) and result["success"] == score.success
+    assert result["info"]["crossing_distance_m"] == pytest.approx(score.info["crossing_distance_m"], abs=1e-4)
 
 
-def test_the_thrown_ball_on_a_recorded_arm_motion_leaves_the_holder_as_in_process():
+def test_the_thrown_ball_on_a_recorded_arm_motion_flies_as_in_process():
     # The thrown ball rides the holder through a stiff contact, where MuJoCo's iterative solver
-    # (warm-started from a different history here) leaves differences of a few millimetres by the
-    # release (measured 4.3 mm at 0.4 s); 1.5 m of flight turns them into centimetres at the rim
-    # (measured 4.3 cm). So: the same release within 6 mm, the same rim crossing within 8 cm.
+    # (warm-started from a different history here) leaves a fraction of a millimetre by the release
+    # (measured 0.22 mm at 0.6 s), 1.8 mm at most over the flight; the rim crossing 0.6 mm apart.
     trace, score, error_m, result = _retrace("basketball", 180.0, 1)
-    assert error_m[:600].max() < 6e-3
-    assert result["info"]["crossing_x_m"] == pytest.approx(score.info["crossing_x_m"], abs=0.08)
-    assert result["success"] == score.success
+    assert error_m[:600].max() < 1e-3 and error_m.max() < 5e-3
+    assert result["info"]["crossing_x_m"] == pytest.approx(score.info["crossing_x_m"], abs=5e-3)
+    assert result["reward"] == pytest.approx(score.reward, abs=0.01) and result["success"] == score.success
 
 
 def test_a_drag_change_reaches_the_emulated_ball():
