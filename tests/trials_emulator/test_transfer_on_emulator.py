@@ -63,7 +63,7 @@ def test_a_target_rollout_runs_over_fri_and_the_emulator_scores_the_ball(app):
     # the arm ended where the rollout's last pose puts the cup (forward kinematics + the measured TCP offset)
     q_end = app.recent_samples(0.01)["msr_jnt_pos"][-1]
     assert np.allclose(q_end[[1, 3, 5]], joint_trajectory(request)[-1][[1, 3, 5]], atol=0.05)
-    print(f"BENCH emulator_target_rollout_s {elapsed:.2f} s")
+    print(f"one target rollout on the emulator: {elapsed:.2f} s (bench/bench_emulated_target.py measures the rate)")
 
 
 def test_with_target_operator_the_rollout_runs_after_the_confirmation_and_the_operator_judges_it(app):
