@@ -13,9 +13,9 @@ one). A transfer trial's target rollouts run in MuJoCo in this process (--target
 or on the robot over FRI through the checked motions (appliance/trials/robot_rollout.py):
 --target emulator runs them on the lockstep emulator, which scores the ball's flight (the
 emulator's task scene, sim/task_emulation.py); --target operator runs each one on the
-configured robot (the move to its start, then the rollout) after the operator presses Enter, then the operator types the outcome (y,
-or n with the miss distance in cm). A rollout the safety limits refuse is a failed rollout,
-the refusal said; nothing moves.
+configured robot (the move to its start, then the rollout) after the operator presses
+Enter, then the operator types the outcome (y, or n with the miss distance in cm). A
+rollout the safety limits refuse is a failed rollout, the refusal said; nothing moves.
 """
 from __future__ import annotations
 
