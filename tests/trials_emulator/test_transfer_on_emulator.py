@@ -99,7 +99,7 @@ def test_a_rollout_the_limits_refuse_fails_with_the_refusal_and_nothing_moves(ap
 
 def test_a_short_transfer_trial_with_target_emulator_stores_every_target_rollout_from_the_emulator(app, tmp_path):
     settings = make_settings("transfer", task=TASK, grid=(36.0, 37.0), target="emulator", source_environment=2,
-                             target_environment=1, target_samples=1, budget=2, initial_budget=30, seed=4)
+                             target_environment=1, target_samples=1, budget=2, initial_budget=10, seed=4)
     rollouts = RobotRollouts(app, "emulator")
     outcome = run_trial(tmp_path, "transfer", settings, operator=lambda context: rollouts)
     assert outcome.status == "complete"
@@ -118,7 +118,7 @@ def test_a_short_transfer_trial_with_target_emulator_stores_every_target_rollout
 def test_the_panel_service_runs_target_emulator_rollouts_on_its_appliance(app, tmp_path):
     service = TrialService(tmp_path, app=app)
     service.start("transfer", TASK, {"grid_range": (36, 37), "target": "emulator", "source_environment": 2,
-                                     "target_environment": 1, "target_samples": 1, "budget": 2, "initial_budget": 30,
+                                     "target_environment": 1, "target_samples": 1, "budget": 2, "initial_budget": 10,
                                      "seed": 4})
     status = service.wait(300.0)
     assert status.state == "complete", status
