@@ -23,6 +23,8 @@ from sim.emulator.cycle_timing import TimingRing
 from sim.faults import FaultConfig, FaultConfigError, FaultyPath
 from sim.krc import Krc
 from sim.planing_emulation import PlaningEmulation
+from sim.task_emulation import TASKS, TaskEmulation
+from sim.task_emulation import home_q as task_home_q
 
 #: Linux IP_RECVERR: ICMP errors of unconnected UDP sends are reported on the
 #: socket (ECONNREFUSED on the next receive) instead of being dropped.
@@ -56,6 +58,8 @@ class Emulator(EmulatorCycle):
         self.config = config
         self.cycle_s = config.cycle_ms / 1000.0
         self.physics = physics if physics is not None else default_physics(config.scene)
+        if physics is None and config.scene in TASKS:
+            self.physics.reset(task_home_q(config.scene))  # the arm starts where the task's rollouts do
         self.krc = Krc(self.physics, config.krc_config())
         self.remote = (config.remote[0], int(config.remote[1]))
         self.msr_path = FaultyPath(config.msr_faults)
@@ -125,6 +129,9 @@ class Emulator(EmulatorCycle):
         self._stop_requested = False
         self.wall_time_s = 0.0
         self.hand = None  # sim.emulated_hand.EmulatedHand, made on the first hand op
+        self.task = None  # sim.task_emulation.TaskEmulation, made on the first task op (or by a task scene)
+        if config.scene in TASKS:
+            self.task_emulation()
 
     def _ft_clock_s(self) -> float:
         return self._sent_sim_s if self.config.lockstep else self.krc.sim_time_s
@@ -150,6 +157,13 @@ class Emulator(EmulatorCycle):
         if self.planing is None:
             self.planing = PlaningEmulation(self.physics, pan=self.balance.pan if self.balance else None)
         return self.planing
+
+    def task_emulation(self) -> TaskEmulation:
+        """The skill task's ball (ball-in-a-cup, basketball) on the arm, made on the first task request."""
+        if self.task is None:
+            default = self.config.scene if self.config.scene in TASKS else None
+            self.task = TaskEmulation(self.physics, default, self.config.task_environment)
+        return self.task
 
     def emulated_hand(self) -> EmulatedHand:
         """The virtual demonstrator's hand (sim/emulated_hand.py), made on the first hand op."""
