@@ -61,6 +61,16 @@ def test_savitzky_golay_edges_use_the_cubic_of_the_first_and_last_window():
     assert vel[centre] == pytest.approx(local.deriv(1)(t[centre]), rel=1e-9)
 
 
+@pytest.mark.parametrize("shape, window", [((1000, 8), 11), ((300, 3, 2), 201), ((7, 4), 7)])
+def test_savitzky_golay_equals_scipys_filter_with_interp_edges(shape, window):
+    """The cached coefficients give what scipy.signal.savgol_filter(mode="interp") gives, edges and all."""
+    import scipy.signal
+    y = np.cumsum(np.random.default_rng(5).normal(size=shape), axis=0)
+    for deriv, ours in zip((1, 2), savgol_first_second(y, window, 0.002)):
+        theirs = scipy.signal.savgol_filter(y, window, 3, deriv=deriv, delta=0.002, axis=0, mode="interp")
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-8 * np.abs(theirs).max())
+
+
 def test_derivative_windows():
     assert resolve_window(1000, None) == 11  # ~1 % of the samples, odd
     assert resolve_window(100, None) == 5
