@@ -11,7 +11,10 @@ every cycle. The full path is timed by the wall clock and by the CPU time of
 the emulator and link processes (utime + stime from /proc): on a shared host
 the wall-clock factor says more about the other load than about the code;
 ``emulator_lockstep_full_path_cpu_realtime_factor`` (simulated seconds per
-CPU second of both processes together, i.e. on one core) does not.
+CPU second of both processes together, i.e. on one core) does not. The
+``emulator_lockstep_held_full_path_*`` lines are the same path with the link
+holding the clock, as in an appliance session (this process grants the cycles;
+its CPU counts too).
 Prints ``BENCH <name> <value> <unit>`` lines.
 """
 from __future__ import annotations
@@ -87,8 +90,14 @@ def process_cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def full_path(seconds: float) -> dict:
-    """The lockstep emulator against the real link process with the F/T sensor: cycles, wall and CPU seconds."""
+#: held clock: cycles per grant, as in an appliance session's waits for a trajectory's end
+HELD_GRANT_CYCLES = 500
+
+
+def full_path(seconds: float, held: bool = False) -> dict:
+    """The lockstep emulator against the real link process with the F/T sensor: cycles, wall and CPU seconds.
+    ``held``: the link holds the clock (an appliance session: this process grants the cycles, in
+    grants of HELD_GRANT_CYCLES; its own CPU time is counted too), else it answers every measurement."""
     from appliance.service import free_udp_port
     from drivers.ati.connect import FtConnection
     from drivers.fri.link import LinkConfig
@@ -101,17 +110,25 @@ def full_path(seconds: float) -> dict:
     try:
         ft = FtConnection(protocol="netcanoem", interface="socketcand", channel="can0", host="127.0.0.1",
                           port=emu.ft_address[1], calibration="SI-580-20")
-        link = LinkProcess(LinkConfig(listen_port=port, lockstep=True, ft=ft), rt_priority=None).start(START_S)
+        link = LinkProcess(LinkConfig(listen_port=port, lockstep=True, ft=ft, hold_clock=held),
+                           rt_priority=None).start(START_S)
         try:
             client = link.client()
             client.set_mode(LinkMode.HOLD)
             client.wait_commanding(60.0)
-            time.sleep(1.0)  # warm-up
+            if held:
+                client.run_cycles(1000)  # warm-up
+            else:
+                time.sleep(1.0)  # warm-up
             cycles0, wall0 = client.status().cycles, perf_counter()
-            cpu0 = process_cpu_s(emu._process.pid), process_cpu_s(link.pid)
-            time.sleep(seconds)
+            cpu0 = process_cpu_s(emu._process.pid), process_cpu_s(link.pid), process_cpu_s(os.getpid())
+            if held:
+                while perf_counter() - wall0 < seconds:
+                    client.run_cycles(HELD_GRANT_CYCLES)
+            else:
+                time.sleep(seconds)
             cycles1, wall1 = client.status().cycles, perf_counter()
-            cpu1 = process_cpu_s(emu._process.pid), process_cpu_s(link.pid)
+            cpu1 = process_cpu_s(emu._process.pid), process_cpu_s(link.pid), process_cpu_s(os.getpid())
             ft_missing = client.status().stats["ft_missing"]
         finally:
             link.stop()
@@ -119,18 +136,23 @@ def full_path(seconds: float) -> dict:
         emu.stop()
     cycles = cycles1 - cycles0
     return {"cycles": cycles, "wall_s": wall1 - wall0, "emulator_cpu_s": cpu1[0] - cpu0[0],
-            "link_cpu_s": cpu1[1] - cpu0[1], "ft_missing": ft_missing}
+            "link_cpu_s": cpu1[1] - cpu0[1], "client_cpu_s": cpu1[2] - cpu0[2], "ft_missing": ft_missing}
 
 
-def print_full_path(seconds: float) -> None:
-    r = full_path(seconds)
+def print_full_path(seconds: float, held: bool = False) -> None:
+    r = full_path(seconds, held)
+    name = "emulator_lockstep_held_full_path" if held else "emulator_lockstep_full_path"
     n, sim_s = r["cycles"], r["cycles"] * 0.001
-    cpu = r["emulator_cpu_s"] + r["link_cpu_s"]
-    print(f"BENCH emulator_lockstep_full_path_realtime_factor {sim_s / r['wall_s']:.2f} x")
-    print(f"BENCH emulator_lockstep_full_path_cpu_realtime_factor {sim_s / cpu:.2f} x")
-    print(f"BENCH emulator_lockstep_full_path_emulator_cpu_per_cycle {r['emulator_cpu_s'] / n * 1e6:.1f} us")
-    print(f"BENCH emulator_lockstep_full_path_link_cpu_per_cycle {r['link_cpu_s'] / n * 1e6:.1f} us")
-    print(f"BENCH emulator_lockstep_full_path_ft_missing {r['ft_missing']} samples")
+    cpu = r["emulator_cpu_s"] + r["link_cpu_s"] + (r["client_cpu_s"] if held else 0.0)
+    print(f"BENCH {name}_realtime_factor {sim_s / r['wall_s']:.2f} x")
+    print(f"BENCH {name}_cpu_realtime_factor {sim_s / cpu:.2f} x")
+    print(f"BENCH {name}_emulator_cpu_per_cycle {r['emulator_cpu_s'] / n * 1e6:.1f} us")
+    print(f"BENCH {name}_link_cpu_per_cycle {r['link_cpu_s'] / n * 1e6:.1f} us")
+    if held:
+        print(f"BENCH {name}_client_cpu_per_cycle {r['client_cpu_s'] / n * 1e6:.1f} us")
+    print(f"BENCH {name}_ft_missing {r['ft_missing']} samples")
+    load1, _, _ = os.getloadavg()
+    print(f"BENCH {name}_host_load_1min {load1:.2f} processes")
 
 
 def physics_alone(seconds: float) -> float:
@@ -152,6 +174,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.full_path_only:
         print_full_path(args.seconds)
+        print_full_path(args.seconds, held=True)
         return
 
     before, rt, _ = run_emulator(lockstep=False, seconds=args.seconds)
@@ -174,6 +197,7 @@ def main() -> None:
     print(f"BENCH emulator_lockstep_timeouts {ls['lockstep_timeouts'] - before['lockstep_timeouts']} cycles")
 
     print_full_path(args.seconds)
+    print_full_path(args.seconds, held=True)
 
     rate = physics_alone(min(args.seconds, 5.0))
     print(f"BENCH emulator_krc_cycle_realtime_factor {rate / 1000.0:.2f} x")  # 1 ms simulated per cycle

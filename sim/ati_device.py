@@ -149,7 +149,9 @@ class EmulatedNetCanOem:
     def gauges(self) -> tuple[int, ...]:
         """One reading of sg0..sg5 (int16 counts) of the current wrench."""
         raw = np.rint(self._gauges_per_count @ (self.measured.sample() * self._counts_per_si))
-        return tuple(int(v) for v in np.clip(raw, INT16_MIN, INT16_MAX))
+        np.maximum(raw, INT16_MIN, out=raw)
+        np.minimum(raw, INT16_MAX, out=raw)
+        return tuple(raw.astype(np.int64).tolist())  # whole numbers: the casts are exact
 
     # ---- protocol ----
     def handle(self, msg: can.Message) -> list[can.Message]:

@@ -123,8 +123,13 @@ class SocketcandServer:
         self._threads: list[threading.Thread] = []
 
     # ---- lifecycle ----
-    def start(self) -> "SocketcandServer":
-        self._threads.append(threading.Thread(target=self._serve, name="socketcand-server", daemon=True))
+    def start(self, threaded: bool = True) -> "SocketcandServer":
+        """Serve in a thread of its own, or (``threaded=False``) from the owner's loop: it
+        select()s on ``sockets()`` and hands the readable ones to ``serve_ready``, so the
+        device answers in the owner's thread, with no GIL hand-over between two threads
+        (the lockstep emulator, sim/emulator/cycle.py)."""
+        if threaded:
+            self._threads.append(threading.Thread(target=self._serve, name="socketcand-server", daemon=True))
         if self._bus is not None:
             self._threads.append(threading.Thread(target=self._forward_bus, name="socketcand-bus", daemon=True))
         for thread in self._threads:
@@ -164,18 +169,30 @@ class SocketcandServer:
                 except OSError:
                     self._drop(sock)
 
-    # ---- server thread ----
+    # ---- serving ----
+    def sockets(self) -> list[socket.socket]:
+        """The listener and the clients' sockets: what to select() on when not threaded."""
+        return [self._listener, *self._clients]
+
+    def owns(self, sock) -> bool:
+        """Whether ``sock`` is one of ``sockets()``."""
+        return sock is self._listener or sock in self._clients
+
+    def serve_ready(self, readable) -> None:
+        """Accept or read each of ``readable`` (sockets of ``sockets()`` select() found readable)."""
+        for sock in readable:
+            if sock is self._listener:
+                self._accept()
+            else:
+                self._read(sock)
+
     def _serve(self) -> None:
         while not self._stop.is_set():
             try:
-                readable, _, _ = select.select([self._listener, *self._clients], [], [], 0.2)
+                readable, _, _ = select.select(self.sockets(), [], [], 0.2)
             except (OSError, ValueError):  # a client closed by publish() meanwhile
                 continue
-            for sock in readable:
-                if sock is self._listener:
-                    self._accept()
-                else:
-                    self._read(sock)
+            self.serve_ready(readable)
 
     def _accept(self) -> None:
         try:

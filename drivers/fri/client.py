@@ -35,6 +35,9 @@ from drivers.types import CYCLE_SAMPLE_DTYPE, SETPOINT_DTYPE, LinkMode
 #: hold_clock: a grant that makes no progress for this long (wall clock) is a failure.
 LOCKSTEP_STALL_S = 60.0
 WAIT_GRANT_CYCLES = 10  # hold_clock: wait_until looks at its condition this often (cycles)
+#: A wait on the link's doorbell looks at the status block at least this often (s): a second
+#: thread waiting beside it, or a ring taken by another wait, costs at most this much latency.
+BELL_WAIT_S = 0.01
 
 
 class LinkCommandError(RuntimeError):
@@ -76,8 +79,11 @@ class LinkStatus:
 class LinkClient:
     """What the appliance uses to drive the link. Thread-safe; one per link."""
 
-    def __init__(self, handle: LinkHandle, _rings=None):
+    def __init__(self, handle: LinkHandle, _rings=None, _bells=None):
+        """``_bells``: the LinkProcess's doorbells (drivers/fri/process.py LinkBells): waits for
+        the link block on them instead of polling the status block."""
         self.handle = handle
+        self._bells = _bells
         self.limits = handle.limits
         if _rings is None:
             _rings = (
@@ -111,6 +117,8 @@ class LinkClient:
                 rec[name] = value
             self._control.push(rec)
             seq = self._seq
+        if self._bells is not None:
+            self._bells.to_link.release()
         status = self._status_ring.records[0]
         deadline = time.monotonic() + wait_s
         while wait_s > 0:
@@ -118,8 +126,16 @@ class LinkClient:
                 return ControlResult(int(status["control_result"])), seq
             if time.monotonic() > deadline:
                 raise LinkCommandError(f"the link did not acknowledge {op.name.lower()} within {wait_s} s")
-            time.sleep(0.0005)
+            self._wait_for_link(0.0005)
         return ControlResult.OK, seq
+
+    def _wait_for_link(self, poll_s: float) -> None:
+        """Until the link rings (it acknowledged a control or a grant ran out), at most
+        BELL_WAIT_S; without a doorbell, sleep ``poll_s``. The caller rereads the status block."""
+        if self._bells is not None:
+            self._bells.to_client.acquire(timeout=BELL_WAIT_S)
+        else:
+            time.sleep(poll_s)
 
     def _require_ok(self, result: ControlResult, what: str) -> None:
         if result != ControlResult.OK:
@@ -281,7 +297,7 @@ class LinkClient:
                 raise LinkCommandError(
                     f"lockstep: no cycle for {LOCKSTEP_STALL_S:.0f} s while running {what} (the emulator "
                     f"stopped sending measurements, or a trajectory waits for setpoints that never came)")
-            time.sleep(0.0002)
+            self._wait_for_link(0.0002)
         return self.status()
 
     def run_for_s(self, seconds: float, until: GateEvent = GateEvent(0), what: str = "the emulator") -> LinkStatus:

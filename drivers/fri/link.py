@@ -137,6 +137,7 @@ class FriLink(LinkCommand, LinkSample):
         self._c_flags = c["cmd_flags"]
         self._krl_int = c["krl_int"]
 
+        self._init_sample_views()
         self._last_msr_cart = np.zeros(12)
         self._target = MotionTarget()
         self._setpoint = ContinuousSetpoint(self.limits, config.cycle_s)  # the only writer of cart_pos / jnt_pos

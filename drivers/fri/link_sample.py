@@ -1,6 +1,6 @@
 """What each FRI cycle hands on (FriLink's base class): the F/T sensor's poll of the cycle and the
 sample written into the sample ring after the answer has left. Per-cycle code: the sample is written
-field by field into the ring's preallocated slot.
+into the ring's preallocated slot in one structured assignment (two with an F/T sample).
 """
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 
 from drivers.ati.errors import FtError, FtTimeoutError
 from drivers.fri import codec
-from drivers.fri.codec import MSR_DTYPE
+from drivers.fri.codec import MSR_DTYPE, NUM_JOINTS
 from drivers.fri.stats import Counter
-from drivers.types import LinkMode
+from drivers.types import CYCLE_SAMPLE_DTYPE, LinkMode
 
 _KRC_TIME, _KRC_TIME_AT = codec.field_struct(MSR_DTYPE, "timestamp")
 #: Lockstep: the F/T reply to a poll is awaited this long (wall clock); longer is a lockstep fault.
@@ -59,45 +59,73 @@ class LinkSample:
             self.stats.count(Counter.FT_MISSING)
         return sample
 
+    def _init_sample_views(self) -> None:
+        """Views of the sample ring made once: a cycle's sample is written in one or two
+        structured assignments (one call per field costs several times more at 1 kHz)."""
+        ring = self.sample_ring
+        self._sample_cycle = ring.records.view(_SAMPLE_CYCLE_DTYPE) if ring is not None else None
+        self._sample_ft = ring.records.view(_SAMPLE_FT_DTYPE) if ring is not None else None
+        self._sample_cmd_jnt = np.zeros(NUM_JOINTS)
+        self._sample_cmd_cart = np.zeros(12)
+
     def _publish(self, krc_seq: int, arrival: float, latency: float, flags: int, ft_sample=None) -> None:
         ring = self.sample_ring
-        s = ring.slot()
+        index = ring.write_count % ring.capacity
         m = self._msr
-        s["cycle"] = self.cycle
-        s["t_host_s"] = arrival
-        s["krc_time_s"] = _KRC_TIME.unpack_from(self._rx, _KRC_TIME_AT)[0]
-        s["krc_seq"] = krc_seq
-        # u16 on the wire, u8 in the sample: out-of-range values saturate
-        s["fri_state"] = min(self.fri_state, 255)
-        s["quality"] = min(self.quality, 255)
-        s["control"] = min(self.control, 255)
-        s["mode"] = self.mode
-        s["power"] = self.power
-        s["answer_latency_s"] = latency
-        s["safety_flags"] = flags
-        s["cmd_flags"] = self._c_flags
-        s["msr_jnt_pos"] = m["msr_jnt_pos"]
-        np.add(m["cmd_jnt_pos"], m["cmd_jnt_pos_fri_offset"], out=s["cmd_jnt_pos"])
-        s["msr_jnt_trq"] = m["msr_jnt_trq"]
-        s["est_ext_jnt_trq"] = m["est_ext_jnt_trq"]
-        s["msr_cart_pos"] = self._m_msr_cart
-        np.add(self._m_cmd_cart, self._m_cmd_cart_off, out=s["cmd_cart_pos"])
-        s["est_ext_tcp_ft"] = self._m_ext_ft
-        s["setpoint_cart_pos"] = self._c_cart_pos
-        s["setpoint_tcp_ft"] = self._c_tcp_ft
-        s["setpoint_cart_stiffness"] = self._c_stiff
-        s["setpoint_cart_damping"] = self._c_damp
+        np.add(self._m_cmd_jnt, self._m_cmd_jnt_off, out=self._sample_cmd_jnt)
+        np.add(self._m_cmd_cart, self._m_cmd_cart_off, out=self._sample_cmd_cart)
         ex = self._execute
         executing = self.mode == LinkMode.EXECUTE
-        s["trajectory_id"] = ex.trajectory_id if executing else 0
-        s["trajectory_index"] = ex.index if executing else 0
-        if ft_sample is None:
-            s["ft_valid"] = 0
-        else:
-            s["ft_valid"] = 1
-            s["ft_saturated"] = ft_sample.saturated
-            s["ft_status"] = ft_sample.status
-            s["ft_counter"] = ft_sample.counter
-            s["ft_t_host_s"] = ft_sample.t_host_s
-            s["ft_wrench"] = ft_sample.wrench
+        # in _SAMPLE_CYCLE_FIELDS' order; u16 on the wire, u8 in the sample: out-of-range values saturate
+        self._sample_cycle[index] = (
+            self.cycle,
+            arrival,
+            _KRC_TIME.unpack_from(self._rx, _KRC_TIME_AT)[0],
+            krc_seq,
+            min(self.fri_state, 255),
+            min(self.quality, 255),
+            min(self.control, 255),
+            self.mode,
+            self.power,
+            latency,
+            flags,
+            self._m_msr_jnt,
+            self._sample_cmd_jnt,
+            m["msr_jnt_trq"],
+            m["est_ext_jnt_trq"],
+            self._m_msr_cart,
+            self._sample_cmd_cart,
+            self._m_ext_ft,
+            self._c_cart_pos,
+            self._c_tcp_ft,
+            self._c_stiff,
+            ex.trajectory_id if executing else 0,
+            ex.index if executing else 0,
+            0 if ft_sample is None else 1,
+            self._c_flags,
+            self._c_damp,
+        )
+        if ft_sample is not None:
+            self._sample_ft[index] = (ft_sample.saturated, ft_sample.status, ft_sample.counter, ft_sample.t_host_s,
+                                      ft_sample.wrench)
         ring.commit()
+
+
+def _sub_dtype(names: tuple[str, ...]) -> np.dtype:
+    """The fields ``names`` of CYCLE_SAMPLE_DTYPE at their offsets (a view of the same records)."""
+    fields = CYCLE_SAMPLE_DTYPE.fields
+    return np.dtype({"names": list(names), "formats": [fields[n][0] for n in names],
+                     "offsets": [fields[n][1] for n in names], "itemsize": CYCLE_SAMPLE_DTYPE.itemsize})
+
+
+_SAMPLE_CYCLE_FIELDS = (
+    "cycle", "t_host_s", "krc_time_s", "krc_seq", "fri_state", "quality", "control", "mode", "power",
+    "answer_latency_s", "safety_flags", "msr_jnt_pos", "cmd_jnt_pos", "msr_jnt_trq", "est_ext_jnt_trq",
+    "msr_cart_pos", "cmd_cart_pos", "est_ext_tcp_ft", "setpoint_cart_pos", "setpoint_tcp_ft",
+    "setpoint_cart_stiffness", "trajectory_id", "trajectory_index", "ft_valid", "cmd_flags", "setpoint_cart_damping",
+)
+_SAMPLE_FT_FIELDS = ("ft_saturated", "ft_status", "ft_counter", "ft_t_host_s", "ft_wrench")
+_SAMPLE_CYCLE_DTYPE = _sub_dtype(_SAMPLE_CYCLE_FIELDS)
+_SAMPLE_FT_DTYPE = _sub_dtype(_SAMPLE_FT_FIELDS)
+# every field of a sample is written by one of the two
+assert set(_SAMPLE_CYCLE_FIELDS) | set(_SAMPLE_FT_FIELDS) == set(CYCLE_SAMPLE_DTYPE.names)

@@ -28,6 +28,8 @@ import signal
 import sys
 import time
 
+import numpy as np
+
 from drivers.ati.connect import open_sensor
 from drivers.ati.errors import FtError
 from drivers.fri.client import LinkClient
@@ -38,16 +40,36 @@ from drivers.ring import ShmRing
 from drivers.types import CYCLE_SAMPLE_DTYPE, SETPOINT_DTYPE, LinkMode
 from runtime.lifecycle import end_with_parent, single_threaded_children
 
-_GATE_IDLE_S = 0.0002  # hold_clock: a paused link looks at its control ring this often
+#: hold_clock: a paused link sleeps on its control doorbell (rung with every control record) at most
+#: this long before it looks at its control ring again (without a doorbell: its polling interval).
+_GATE_IDLE_S = 0.05
+_GATE_POLL_S = 0.0002
+
+
+#: The status fields the loop rewrites on every pass (STATUS_DTYPE's offsets, written in one assignment).
+_STATUS_CYCLE_FIELDS = (
+    "mode", "fri_state", "quality", "control", "power", "commanding", "link_lost", "trajectory_state",
+    "trajectory_id", "trajectory_index", "setpoint_cursor", "cycles", "heartbeat_s", "msr_cart_pos",
+    "krc_clock_s", "krc_cycle_s", "answered_krc_seq",
+)
+_STATUS_CYCLE_DTYPE = np.dtype({
+    "names": list(_STATUS_CYCLE_FIELDS),
+    "formats": [STATUS_DTYPE.fields[name][0] for name in _STATUS_CYCLE_FIELDS],
+    "offsets": [STATUS_DTYPE.fields[name][1] for name in _STATUS_CYCLE_FIELDS],
+    "itemsize": STATUS_DTYPE.itemsize,
+})
 
 
 class _LinkLoop:
     """The body of the link process."""
 
-    def __init__(self, link: FriLink, control: ShmRing, status):
+    def __init__(self, link: FriLink, control: ShmRing, status_ring: ShmRing, bells: "LinkBells | None" = None):
         self.link = link
         self.control = control
-        self.status = status
+        self.status = status_ring.records[0]
+        self._status_cycle = np.ndarray((), _STATUS_CYCLE_DTYPE, buffer=status_ring.records)
+        self.bells = bells
+        self._done_rung = 0  # the grant whose end the client's doorbell was last rung for
         self.control_cursor = control.write_count
         self.shutdown = False
         self._hold_reason_count = 0
@@ -72,9 +94,19 @@ class _LinkLoop:
             else:
                 if self.grant_seq and link.cycle >= self.grant_until:
                     self.status["gate_done_seq"] = self.grant_seq
-                time.sleep(_GATE_IDLE_S)
+                    if self._done_rung != self.grant_seq and self.bells is not None:
+                        self._done_rung = self.grant_seq
+                        self.bells.to_client.release()
+                if self.control.write_count == self.control_cursor:
+                    if self.bells is not None and link.cycle >= self.grant_until:
+                        # paused: only a control (a grant) starts it again, and it rings
+                        self.bells.to_link.acquire(timeout=_GATE_IDLE_S)
+                    else:
+                        time.sleep(_GATE_POLL_S)  # starved: setpoints come without a ring
             if self.control.write_count != self.control_cursor:
                 self._apply_controls()
+                if self.bells is not None:
+                    self.bells.to_client.release()  # the acknowledgement is in the status block
             self._update_status()
 
     def _check_events(self) -> None:
@@ -128,30 +160,33 @@ class _LinkLoop:
 
     def _update_status(self) -> None:
         s, link = self.status, self.link
-        s["mode"] = link.mode
-        s["fri_state"] = min(link.fri_state, 255)
-        s["quality"] = min(link.quality, 255)
-        s["control"] = min(link.control, 255)
-        s["power"] = link.power
-        s["commanding"] = link.commanding
-        s["link_lost"] = link.link_lost
-        s["trajectory_state"] = link.trajectory_state
         trajectory_id, index, cursor = link.trajectory_progress
-        s["trajectory_id"] = trajectory_id
-        s["trajectory_index"] = index
-        s["setpoint_cursor"] = cursor
-        s["cycles"] = link.cycle
-        s["msr_cart_pos"] = link.msr_cart_pos
-        s["heartbeat_s"] = time.monotonic()
+        # one structured assignment, in _STATUS_CYCLE_FIELDS' order (a call per field costs several times more)
+        self._status_cycle[()] = (
+            link.mode,
+            min(link.fri_state, 255),
+            min(link.quality, 255),
+            min(link.control, 255),
+            link.power,
+            link.commanding,
+            link.link_lost,
+            link.trajectory_state,
+            trajectory_id,
+            index,
+            cursor,
+            link.cycle,
+            time.monotonic(),
+            link.msr_cart_pos,
+            link.krc_clock_s,
+            link.krc_cycle_s,
+            link.answered_krc_seq,
+        )
         if link.hold_reason_count != self._hold_reason_count:  # rare: strings only on change
             self._hold_reason_count = link.hold_reason_count
             s["hold_reason"] = link.hold_reason.encode()[:160]
         if not self._controller_known and link.peer.locked is not None:
             self._controller_known = True
             s["controller"] = "{}:{}".format(*link.peer.locked).encode()
-        s["krc_clock_s"] = link.krc_clock_s
-        s["krc_cycle_s"] = link.krc_cycle_s
-        s["answered_krc_seq"] = link.answered_krc_seq
         if link.lockstep_fault != self._fault_reported:  # rare: strings only on change
             self._fault_reported = link.lockstep_fault
             s["lockstep_fault"] = link.lockstep_fault.encode()[:160]
@@ -174,7 +209,21 @@ def _open_ft_sensor(config: LinkConfig, status):
     return sensor
 
 
-def _link_process_main(config: LinkConfig, handle: LinkHandle, rt_priority: int | None, cpus) -> None:
+class LinkBells:
+    """The two doorbells between a LinkProcess's client and its link (multiprocessing semaphores,
+    inherited at spawn): ``to_link`` is released with every control record the client pushes,
+    ``to_client`` when the link acknowledged controls or a lockstep grant ran out. Each side
+    waits on its bell with a timeout and then reads the shared memory, so a bell only wakes a
+    waiter early, never carries data: an extra or a missed ring costs a wake-up or a timeout,
+    nothing else."""
+
+    def __init__(self, ctx):
+        self.to_link = ctx.Semaphore(0)
+        self.to_client = ctx.Semaphore(0)
+
+
+def _link_process_main(config: LinkConfig, handle: LinkHandle, rt_priority: int | None, cpus,
+                       bells: LinkBells | None = None) -> None:
     end_with_parent()
     # Ctrl-C reaches the whole process group: the parent stops the link in
     # order (SHUTDOWN); the link keeps answering the robot until then.
@@ -202,7 +251,7 @@ def _link_process_main(config: LinkConfig, handle: LinkHandle, rt_priority: int 
             sensor.close()
         return
     status["port"] = link.address[1]
-    loop = _LinkLoop(link, control, status)
+    loop = _LinkLoop(link, control, status_ring, bells)
     status["gate_held"] = loop.held
     status["answered_krc_seq"] = -1
     loop._update_status()
@@ -248,12 +297,14 @@ class LinkProcess:
         )
         self._process = None
         self._client = None
+        self._bells = None
 
     def start(self, timeout_s: float = 10.0) -> "LinkProcess":
         ctx = multiprocessing.get_context("spawn")
+        self._bells = LinkBells(ctx)
         self._process = ctx.Process(
             target=_link_process_main,
-            args=(self.config, self.handle, self.rt_priority, self.cpu_affinity),
+            args=(self.config, self.handle, self.rt_priority, self.cpu_affinity, self._bells),
             name="fri-link",
             daemon=True,
         )
@@ -283,7 +334,8 @@ class LinkProcess:
     def client(self) -> "LinkClient":
         """The client for this process (shares the owner's rings)."""
         if self._client is None:
-            self._client = LinkClient(self.handle, _rings=(self._samples, self._setpoints, self._control, self._status))
+            self._client = LinkClient(self.handle, _rings=(self._samples, self._setpoints, self._control, self._status),
+                                      _bells=self._bells)
         return self._client
 
     def stop(self, timeout_s: float = 3.0) -> None:

@@ -32,7 +32,9 @@ injection on (a lossy or delaying path) does a lockstep cycle end after
 
 The loop is single-threaded: FRI commands, delayed datagrams of the fault
 paths and control-channel requests are all served from one select() between
-sends. ``EmulatorProcess`` runs it in a process of its own for the appliance.
+sends; in lockstep the F/T sensor's socketcand bus too (``ft_in_loop``), so its
+polls cost no GIL hand-over between threads (the real-time loop leaves the bus
+to the server's thread, which answers a poll mid-step). ``EmulatorProcess`` runs it in a process of its own for the appliance.
 """
 from __future__ import annotations
 
@@ -150,14 +152,19 @@ class EmulatorCycle:
             timeout = self._next_wake(deadline_s) - now
             if timeout <= 0:
                 continue
-            readable, _, _ = select.select(self._fds, (), (), timeout)
+            ft = self.ft_in_loop
+            readable, _, _ = select.select(self._fds if ft is None else self._fds + ft.sockets(), (), (), timeout)
+            if ft is not None:
+                ready = [sock for sock in readable if ft.owns(sock)]
+                if ready:
+                    ft.serve_ready(ready)  # the F/T poll of the measurement just sent (lockstep)
             if self.fri_sock in readable:
                 self._drain_fri()
                 if answered_seq is not None and krc.answered(answered_seq):
                     # Lockstep: a control request waiting beside the answer is served after
                     # the next step, like one that came a moment later (see _run_lockstep).
                     return
-            if len(readable) > 1 or (readable and readable[0] is not self.fri_sock):
+            if self.control is not None and self.control.sock in readable:
                 self.control.poll(self._serve_control, self._answered_through)
 
     # ----- loops -----------------------------------------------------------
@@ -168,7 +175,7 @@ class EmulatorCycle:
         self.krc.fri_open()
         self.timer_slack_set = tighten_timer_slack()
         switch_interval = sys.getswitchinterval()
-        if self.ft_server is not None:
+        if self.ft_server is not None and self.ft_in_loop is None:
             # The F/T server thread needs the GIL within a fraction of a
             # cycle; this loop only drops it briefly in syscalls and would
             # keep it for the default 5 ms switch interval.

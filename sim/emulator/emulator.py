@@ -46,7 +46,9 @@ def _start_ft_device(config: EmulatorConfig, wrench_source, clock):
 
     device = EmulatedNetCanOem(None, wrench_source, seed=config.ft_seed, clock=clock,
                                rated_range=MINI45_CALIBRATIONS[config.ft_calibration])
-    return SocketcandServer(device.handle, port=config.ft_port).start()
+    # Lockstep: the loop serves the bus between its steps (sim/emulator/cycle.py), so a poll is
+    # answered in the emulator's own thread, with no GIL hand-over to a server thread mid-step.
+    return SocketcandServer(device.handle, port=config.ft_port).start(threaded=not config.lockstep)
 
 
 class Emulator(EmulatorCycle):
@@ -113,6 +115,7 @@ class Emulator(EmulatorCycle):
                 raise EmulatorError(f"cannot set up the bench: {exc}") from None
             raise
         self._fds = [self.fri_sock] + ([self.control.sock] if self.control else [])
+        self.ft_in_loop = self.ft_server if config.lockstep else None  # the F/T bus served by the cycle loop
         self._rxbuf = bytearray(4096)
         self._rxview = memoryview(self._rxbuf)
         self.send_jitter = TimingRing()
