@@ -139,7 +139,8 @@ def full_path(seconds: float, held: bool = False) -> dict:
             "link_cpu_s": cpu1[1] - cpu0[1], "client_cpu_s": cpu1[2] - cpu0[2], "ft_missing": ft_missing}
 
 
-def print_full_path(seconds: float, held: bool = False) -> None:
+def print_full_path(seconds: float, held: bool = False) -> float:
+    """Print the full path's BENCH lines; returns its CPU real-time factor."""
     r = full_path(seconds, held)
     name = "emulator_lockstep_held_full_path" if held else "emulator_lockstep_full_path"
     n, sim_s = r["cycles"], r["cycles"] * 0.001
@@ -153,6 +154,7 @@ def print_full_path(seconds: float, held: bool = False) -> None:
     print(f"BENCH {name}_ft_missing {r['ft_missing']} samples")
     load1, _, _ = os.getloadavg()
     print(f"BENCH {name}_host_load_1min {load1:.2f} processes")
+    return sim_s / cpu
 
 
 def physics_alone(seconds: float) -> float:
@@ -196,11 +198,15 @@ def main() -> None:
     print(f"BENCH emulator_lockstep_realtime_factor {cycles * 0.001 / args.seconds:.2f} x")
     print(f"BENCH emulator_lockstep_timeouts {ls['lockstep_timeouts'] - before['lockstep_timeouts']} cycles")
 
-    print_full_path(args.seconds)
-    print_full_path(args.seconds, held=True)
+    free_cpu_factor = print_full_path(args.seconds)
+    held_cpu_factor = print_full_path(args.seconds, held=True)
 
     rate = physics_alone(min(args.seconds, 5.0))
-    print(f"BENCH emulator_krc_cycle_realtime_factor {rate / 1000.0:.2f} x")  # 1 ms simulated per cycle
+    krc_factor = rate / 1000.0  # 1 ms simulated per cycle
+    print(f"BENCH emulator_krc_cycle_realtime_factor {krc_factor:.2f} x")
+    # Same run, same load: how much of the KRC cycle's own speed the whole path keeps (1 = no overhead).
+    print(f"BENCH emulator_lockstep_full_path_cpu_vs_krc_cycle {free_cpu_factor / krc_factor:.2f} ratio")
+    print(f"BENCH emulator_lockstep_held_full_path_cpu_vs_krc_cycle {held_cpu_factor / krc_factor:.2f} ratio")
 
 
 if __name__ == "__main__":
