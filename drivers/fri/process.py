@@ -351,6 +351,7 @@ class LinkProcess:
         if self._client is not None:
             self._client._stop_feeder()
             self._client = None
+        self._bells = None  # the semaphores are freed with the last reference (the link has ended)
         for ring in (self._samples, self._setpoints, self._control, self._status):
             if ring.records is not None:
                 ring.close()
