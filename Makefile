@@ -15,10 +15,14 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(VENV)/bin/appliance serve
 
-# The import contracts (pyproject.toml [tool.importlinter]: the layers) first, then the suite.
+# The import contracts (pyproject.toml [tool.importlinter]: the layers) first, then the suite
+# on two workers (pytest-xdist): most tests wait on the processes they start (emulator, link,
+# browser), so two share the 2 cores of the CI machine; --dist loadscope keeps each module
+# (and its module-scoped appliance or browser) on one worker.
+TEST_WORKERS ?= 2
 test: $(STAMP)
 	$(VENV)/bin/lint-imports --no-cache
-	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadscope
 
 # Benchmarks print `BENCH <name> <value> <unit>` lines; not part of `make test`.
 # Every benchmark runs even when an earlier one fails; the failures are listed at the end

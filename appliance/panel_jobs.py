@@ -37,8 +37,17 @@ class PanelJobs:
     ) -> EpisodeInfo:
         """Emulator only: the virtual demonstrator guides the arm in teach mode
         through one planing stroke on ``board`` while it is recorded (as ``task``)."""
+        self._tare_at_rest()
         return self._emulation("the scripted demonstrator").run_scripted_demonstrator(
             self, board, progress, seed=seed, name=name, task=task)
+
+    def _tare_at_rest(self) -> None:
+        """Tare while the arm holds the tool at rest, as `appliance record` and `improve` do before
+        they begin: offsets drift, and without a tool-load calibration the tool's weight is part of
+        the bias (a stroke recorded untared reads the plane's weight, about -19 N, as its normal
+        force). Skipped when the arm is not holding (e.g. already in teach, hands on the tool)."""
+        if self.client.status().ft_connected and self.link_status().mode == "hold":
+            self.tare()
 
     # --- the board and the balance (real robot) ----------------------------------
     @property
@@ -102,11 +111,13 @@ class PanelJobs:
     def start_improvement(self, demo_id: int, board: str):
         from appliance import improvement
 
+        self._tare_at_rest()
         return improvement.start(self, demo_id, board)
 
     def resume_improvement(self, session_id: int):
         from appliance import improvement
 
+        self._tare_at_rest()
         return improvement.resume(self, session_id)
 
     def improvement_sessions(self) -> list:

@@ -121,8 +121,8 @@ def test_emulated_box_streams_the_load(buffered):
         with RdtSensor(port=box.port, buffered=buffered) as sensor:
             sensor.connect()
             readings = []
-            deadline = time.monotonic() + 0.3
-            while time.monotonic() < deadline:
+            deadline = time.monotonic() + 5.0  # 60 readings take 0.12 s; a loaded host may starve this loop
+            while len(readings) < 60 and time.monotonic() < deadline:
                 time.sleep(0.002)
                 sample = sensor.collect()
                 if sample is not None:

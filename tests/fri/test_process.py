@@ -49,7 +49,9 @@ class PacedKrc(threading.Thread):
 
 @pytest.fixture(scope="module")
 def link_process():
-    config = LinkConfig(listen_port=0, limits=SafetyLimits(watchdog_timeout_s=0.05))
+    # the fake KRC is a Python thread of this process: on a loaded host it can miss 100 ms (the
+    # default link-loss timeout) and the link rightly aborts the trajectory; a second is tolerated
+    config = LinkConfig(listen_port=0, limits=SafetyLimits(watchdog_timeout_s=0.05, link_loss_timeout_s=1.0))
     with LinkProcess(config, sample_capacity=1 << 14, setpoint_capacity=1 << 10) as proc:
         krc = PacedKrc(proc.address)
         krc.start()

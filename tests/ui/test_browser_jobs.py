@@ -18,8 +18,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-# make soak: on the merged main (with the held lockstep clock of issue 18) the module's appliance
-# drew no live samples within 120 s and its jobs failed in the quiet full run; passed before that merge
+# make soak: about 8 minutes of browser work, which would take the default run (2 workers) to 14
 pytestmark = pytest.mark.slow
 
 from tests.support.browser import (
@@ -415,9 +414,6 @@ def test_three_strokes_with_the_chip_dialog_a_watcher_an_estop_and_a_handover(ri
     shot(watcher, "results")
 
 
-@pytest.mark.xfail(strict=True, reason="the recorded filtered base Fz is negative while the plane presses "
-                   "(-33 N in a stroke) but imitation.demo_arrays_from_episode keeps +Fz (clipped at 0): a stroke "
-                   "has no profile to show; fix the sign, then this passes")
 def test_the_chip_dialog_showed_the_strokes_force_profile(rig):
     assert rig.get("profile_shown"), "the chip dialog of stroke 1 showed no measured normal force"
 

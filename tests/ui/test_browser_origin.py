@@ -18,7 +18,7 @@ PROBE_JS = """
   ws.onopen = () => { result.opened = true; };
   ws.onmessage = () => { result.messages += 1; if (result.messages >= 3) { ws.close(); } };
   ws.onclose = (event) => { result.code = event.code; resolve(result); };
-  setTimeout(() => { try { ws.close(); } catch (e) {} resolve(result); }, 8000);
+  setTimeout(() => { try { ws.close(); } catch (e) {} resolve(result); }, 30000);  // a loaded host's first messages
 })
 """ % viser.__version__
 
