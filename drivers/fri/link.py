@@ -163,6 +163,7 @@ class FriLink(LinkCommand, LinkSample):
         # the wall clock with a real KRC, and the simulated clock when a
         # lockstep emulator runs faster or slower than real time.
         self._krc_clock_s = 0.0
+        self._wall_offset_s: float | None = None  # _wall_minus_mono_s
         self.link_lost = False
         self._resume_hold = False
         self._sticky_flags = 0
@@ -291,7 +292,9 @@ class FriLink(LinkCommand, LinkSample):
         now_mono = time.monotonic()
         stamp_real = kernel_stamp_s(anc) if anc else None
         if stamp_real is not None:
-            arrival = now_mono - (time.time() - stamp_real)
+            # the kernel's wall-clock stamp on the monotonic clock: never after now, never before
+            # the previous measurement's (datagrams arrive in order)
+            arrival = max(self._last_arrival, min(now_mono, stamp_real - self._wall_minus_mono_s()))
         else:
             stamp_real = 0.0
             arrival = now_mono
@@ -319,6 +322,17 @@ class FriLink(LinkCommand, LinkSample):
         self.peer.lock(addr)
         self._answer(krc_seq, addr, arrival, stamp_real)
         return True
+
+    def _wall_minus_mono_s(self) -> float:
+        """time.time() - time.monotonic() from a reading bracketed within 20 us, else the last such
+        one: a preemption between two clock reads would shift a converted stamp by its length (in
+        lockstep, past the previous cycle's: host times then ran backwards in a recording)."""
+        before = time.monotonic()
+        wall = time.time()
+        after = time.monotonic()
+        if after - before < 20e-6 or self._wall_offset_s is None:
+            self._wall_offset_s = wall - 0.5 * (before + after)
+        return self._wall_offset_s
 
     def _drop_implausible(self, reason: Implausible, now_s: float) -> None:
         self.stats.count_implausible(reason)
