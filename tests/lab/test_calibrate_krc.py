@@ -13,6 +13,8 @@ from calibration.store import latest_calibration
 from sim.arm_physics import ArmPhysics
 from tests.support.blackbox import ROOT, krc_config, sensor_pose_in_robot_frame
 
+pytestmark = pytest.mark.early  # minutes long: started first on the two workers (tests/conftest.py)
+
 
 @pytest.mark.parametrize("poses", [3, pytest.param(6, marks=pytest.mark.slow, id="default-6-poses")])
 def test_calibrate_on_a_krc(black_box, tmp_path, poses):

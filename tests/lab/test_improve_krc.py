@@ -36,6 +36,8 @@ from appliance.trials.planing_session import PlaningSession
 from tests.support.blackbox import (BOARD_CENTRE_XY_M, BOARD_LENGTH_M, BOARD_TOP_Z_M, BOARD_WIDTH_M, ROOT,
                                     OperatorHand, krc_config)
 
+pytestmark = pytest.mark.early  # minutes long: started first on the two workers (tests/conftest.py)
+
 COUNTS = ["--strokes-ip", "1", "--strokes-exp", "2", "--strokes-up", "1"]  # the smallest session: 7 strokes
 TOTAL = 7
 CORNERS_XY = {"near-left": (BOARD_CENTRE_XY_M[0] + BOARD_WIDTH_M / 2, BOARD_CENTRE_XY_M[1] - BOARD_LENGTH_M / 2),

@@ -19,6 +19,8 @@ from tests.support.browser import button, confirm_motion, open_panel, open_tab, 
 from tests.support.browser_extra import choose
 from ui.tab_improve import TYPICAL_STROKE
 
+pytestmark = pytest.mark.early  # minutes long: started first on the two workers (tests/conftest.py)
+
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "ui"
 
 

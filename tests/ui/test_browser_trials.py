@@ -12,6 +12,8 @@ from tests.support.browser import ARTIFACTS, button, fill_number, open_panel, op
 from tests.support.browser_extra import choose, only_client
 from tests.support.real_appliance import start_appliance
 
+pytestmark = pytest.mark.early  # minutes long: started first on the two workers (tests/conftest.py)
+
 
 @pytest.fixture(scope="module")
 def robot(tmp_path_factory):

@@ -5,10 +5,14 @@ the data directory, and Ctrl-C then ends the appliance cleanly with the browser 
 import re
 from pathlib import Path
 
+import pytest
+
 from appliance.trials.trial_store import TrialStore
 from tests.support.browser import ARTIFACTS, button, click, fill_number, open_panel, open_tab, take_control
 from tests.support.panel_pages import choose, wait_text
 from tests.support.real_appliance import serve_process, stop_serve
+
+pytestmark = pytest.mark.early  # minutes long: started first on the two workers (tests/conftest.py)
 
 PAGE_LOAD_MS = 300_000
 LOW_DPR = "?fixedDpr=0.5"  # Viser's development setting: a quarter of the 3D view's pixels to draw
