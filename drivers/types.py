@@ -21,7 +21,7 @@ class LinkMode(enum.IntEnum):
     """What the link process does with the robot (ARCHITECTURE.md, modes)."""
 
     MONITOR = 0  # answer, mirror the current command, move nothing
-    HOLD = 1  # Cartesian impedance around the pose held when entering
+    HOLD = 1  # Cartesian impedance around the pose held when entering (or joint position around the joints)
     TEACH = 2  # gravity compensation, zero stiffness
     EXECUTE = 3  # stream a checked trajectory
     STOPPED = 4  # e-stop latched; only an explicit reset leaves it
@@ -36,6 +36,7 @@ class SafetyFlag(enum.IntFlag):
     LINK_LOST = 0x08  # no measurement within the timeout
     FORCE_LIMIT_STOP = 0x10  # measured force beyond the stop limit
     WORKSPACE_CLAMPED = 0x20  # setpoint outside the workspace box
+    JOINT_LIMIT_CLAMPED = 0x40  # joint setpoint outside the configured joint range
 
 
 CYCLE_SAMPLE_DTYPE = np.dtype(
@@ -84,5 +85,6 @@ SETPOINT_DTYPE = np.dtype(
         ("tcp_ft", "<f8", (6,)),  # task frame, [Fx, Fy, Fz, Tz, Ty, Tx]
         ("cart_stiffness", "<f8", (6,)),
         ("cart_damping", "<f8", (6,)),
+        ("jnt_pos", "<f8", (7,)),  # rad: what a joint trajectory commands (a Cartesian one leaves it 0)
     ]
 )

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from drivers.fri.link import CONTROL_RESULT_TEXT, ControlResult, TrajectoryState
+from drivers.fri.joint_safety import check_joint_trajectory
+from drivers.fri.lwr_kinematics import flange_to_tcp
 from drivers.fri.safety import check_trajectory
 from drivers.fri.shm_protocol import CONTROL_DTYPE, STATUS_DTYPE, ControlOp, GateEvent, LinkHandle
 from drivers.fri.stats import summarize
@@ -74,6 +76,7 @@ class LinkStatus:
     controller: str = ""  # host:port of the KRC the link is locked to
     krc_clock_s: float = 0.0  # the link's count of KRC cycles times the cycle (s): the emulator's clock in lockstep
     lockstep_fault: str = ""
+    joint_space: bool = False  # the link wants joint position control (set_mode(HOLD, joint=True))
 
 
 class LinkClient:
@@ -141,14 +144,16 @@ class LinkClient:
         if result != ControlResult.OK:
             raise LinkCommandError(f"{what} refused: {CONTROL_RESULT_TEXT[result]}")
 
-    def set_mode(self, mode: LinkMode, timeout_s: float = 1.0) -> None:
-        """MONITOR, HOLD or TEACH; raises LinkCommandError when refused."""
+    def set_mode(self, mode: LinkMode, timeout_s: float = 1.0, joint: bool = False) -> None:
+        """MONITOR, HOLD or TEACH; ``joint``: HOLD in joint position control (what a joint
+        trajectory needs; the KRC passes through MON to switch). Raises LinkCommandError when refused."""
         mode = LinkMode(mode)
         if mode == LinkMode.STOPPED:
             self.estop(timeout_s)
             return
         self._stop_feeder()
-        self._require_ok(self._send(ControlOp.SET_MODE, timeout_s, mode=mode), f"set_mode({mode.name})")
+        self._require_ok(self._send(ControlOp.SET_MODE, timeout_s, mode=mode, joint=int(joint)),
+                         f"set_mode({mode.name}{', joint' if joint else ''})")
 
     def estop(self, timeout_s: float = 1.0) -> None:
         """Latch STOPPED: the link holds the measured pose until reset()."""
@@ -163,15 +168,25 @@ class LinkClient:
         """Zero the link statistics (e.g. after start-up, to measure a steady state)."""
         self._require_ok(self._send(ControlOp.RESET_STATS, timeout_s), "reset_stats")
 
-    def execute(self, points: np.ndarray, timeout_s: float = 1.0) -> int:
+    def execute(self, points: np.ndarray, timeout_s: float = 1.0, joint: bool = False) -> int:
         """Check ``points`` (SETPOINT_DTYPE; t_s from 0, pose, tcp_ft,
         stiffness, damping) against the limits, then stream them. Raises
         TrajectoryRejected before anything is sent, LinkCommandError if the
-        link refuses. Returns the trajectory id."""
+        link refuses. Returns the trajectory id. ``joint``: their ``jnt_pos`` in joint
+        position control (drivers/fri/joint_safety.py checks them, the workspace on the
+        forward kinematics of the TCP); the link must hold in joint space (set_mode)."""
         points = np.atleast_1d(np.asarray(points))
         if points.dtype != SETPOINT_DTYPE:
             raise TypeError(f"execute() needs SETPOINT_DTYPE points, got dtype {points.dtype}")
-        check_trajectory(points, self.limits, start_frame=self.status().msr_cart_pos)
+        if joint:
+            latest = self.latest_samples(1)
+            if len(latest) == 0:
+                raise LinkCommandError("execute refused: no measurement yet (the joints are not known)")
+            q_now = latest["msr_jnt_pos"][-1]
+            check_joint_trajectory(points, self.limits, start_joints=q_now,
+                                   flange_to_tcp=flange_to_tcp(q_now, latest["msr_cart_pos"][-1]))
+        else:
+            check_trajectory(points, self.limits, start_frame=self.status().msr_cart_pos)
         self._stop_feeder()
         with self._lock:
             self._trajectory_id += 1
@@ -185,8 +200,8 @@ class LinkClient:
         first = min(len(points), ring.capacity // 2)
         ring.push_many(points[:first])
         result = self._send(
-            ControlOp.START_TRAJECTORY, timeout_s, trajectory_id=trajectory_id, count=len(points), cursor=cursor
-        )
+            ControlOp.START_TRAJECTORY, timeout_s, trajectory_id=trajectory_id, count=len(points), cursor=cursor,
+            joint=int(joint))
         self._require_ok(result, "execute")
         if first < len(points):
             self._feeder_stop.clear()
@@ -255,6 +270,7 @@ class LinkClient:
             controller=s["controller"].decode(errors="replace"),
             krc_clock_s=float(s["krc_clock_s"]),
             lockstep_fault=s["lockstep_fault"].decode(errors="replace"),
+            joint_space=bool(s["joint_space"]),
         )
 
     # -- the lockstep clock (hold_clock) ------------------------------------------

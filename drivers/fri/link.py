@@ -10,8 +10,8 @@ valid measurement, does the cycle's duties (HARDWARE.md section 1):
    makes the link hold, with the reason in ``hold_reason``;
 3. the answer goes out at once to the controller, with its own
    sendSeqCount + 1 (u16 wrap) and reflSeqCount = the measurement's;
-4. while not commanding (not in CMD, drives off, or the KRC not in
-   Cartesian impedance) the KRC's current command is mirrored;
+4. while not commanding (not in CMD, drives off, or the KRC not in the
+   controller the link wants) the KRC's current command is mirrored;
 5. only the flags of the KRC's active controller are set;
 6. MON is answered like CMD.
 
@@ -27,6 +27,17 @@ between cycles, from the same thread.
 Nothing in the cycle logs, writes files or builds large objects: the
 datagram lands in a preallocated buffer (recvmsg_into), the command is a
 numpy view over the preallocated send buffer.
+
+The controller: Cartesian impedance for hold, teach and Cartesian
+trajectories; joint position control (FRI POSITION, flags JNTPOS) for a hold
+in joint space and joint trajectories (``set_mode(HOLD, joint=True)``, then
+``start_trajectory(..., joint=True)``). FRI 1.0 changes the control strategy
+only in MON, on the KRL side: when the KRC is in CMD with the other
+controller, the link asks for friStop, then (in MON, the arm holding its
+current command) asks for friStart with the wanted strategy in the
+handshake's strategy field, once its command mirrors the KRC's again; the KRL
+program applies the strategy before friStart (README, "Real KRC: the KRL
+side"; the emulator's KRC applies it on entering MON likewise).
 
 Lockstep (``LinkConfig.lockstep``: the KRC is the lockstep emulator, whose
 clock advances only when it gets an answer): the link's computations follow
@@ -79,6 +90,7 @@ _POWER_CONTROL, _POWER_CONTROL_AT = codec.field_struct(MSR_DTYPE, "power", "cont
 _SAMPLE_TIME, _SAMPLE_TIME_AT = codec.field_struct(MSR_DTYPE, "desired_msr_sample_time")
 _RX_BYTES = 4096  # larger datagrams arrive truncated and are dropped as wrong-size
 _CART_IMP_FLAGS = int(FLAGS_FOR_CONTROL[ControlMode.CART_IMP])
+_JNT_POS_FLAGS = int(FLAGS_FOR_CONTROL[ControlMode.POSITION])
 _FLAGS_BY_CONTROL = [int(FLAGS_FOR_CONTROL.get(c, 0)) for c in ControlMode]
 _FORCE_STOP_MODES = (LinkMode.HOLD, LinkMode.EXECUTE)
 #: This many implausible measurements in a row make the link hold.
@@ -148,6 +160,8 @@ class FriLink(LinkCommand, LinkSample):
         self._teach = TeachSource(config.teach_damping)
         self._execute = ExecuteSource(setpoint_ring, self.limits.watchdog_timeout_s) if setpoint_ring else None
         self._trajectory_state = TrajectoryState.IDLE
+        self._joint_range_rad = self.limits.joint_range_rad
+        self.joint_space = False  # the link wants joint position control (else Cartesian impedance)
 
         self.mode = LinkMode(config.initial_mode)
         self._need_anchor = True  # re-anchor hold / e-stop at the next measured pose
@@ -200,7 +214,8 @@ class FriLink(LinkCommand, LinkSample):
     # -- controls (between cycles) ---------------------------------------
     @property
     def commanding(self) -> bool:
-        """True while the KRC is in CMD with drives on in Cartesian impedance."""
+        """True while the KRC is in CMD with drives on in the controller the link wants
+        (Cartesian impedance, or joint position with ``joint_space``)."""
         return self._commanding and not self.link_lost
 
     @property
@@ -231,20 +246,30 @@ class FriLink(LinkCommand, LinkSample):
         self._sticky_flags = 0
         self._need_anchor = True
 
-    def set_mode(self, mode: LinkMode) -> ControlResult:
+    def set_mode(self, mode: LinkMode, joint: bool = False) -> ControlResult:
+        """MONITOR, HOLD or TEACH; ``joint``: HOLD in joint position control (the joints held
+        where they are), which a joint trajectory needs. HOLD and TEACH without it: Cartesian
+        impedance. A change of controller is a friStop / friStart (module docstring)."""
         if self.mode == LinkMode.STOPPED:
             return ControlResult.ESTOP_LATCHED
-        if mode not in (LinkMode.MONITOR, LinkMode.HOLD, LinkMode.TEACH):
+        if mode not in (LinkMode.MONITOR, LinkMode.HOLD, LinkMode.TEACH) or (joint and mode != LinkMode.HOLD):
             return ControlResult.BAD_MODE
         self._enter(LinkMode(mode))
+        if mode != LinkMode.MONITOR:
+            self.joint_space = bool(joint)
         return ControlResult.OK
 
-    def start_trajectory(self, trajectory_id: int, cursor: int, count: int, now_s: float | None = None) -> ControlResult:
-        """Play a trajectory from the setpoint ring; ``now_s`` on the KRC clock (default: now)."""
+    def start_trajectory(self, trajectory_id: int, cursor: int, count: int, now_s: float | None = None,
+                         joint: bool = False) -> ControlResult:
+        """Play a trajectory from the setpoint ring; ``now_s`` on the KRC clock (default: now);
+        ``joint``: its points' jnt_pos in joint position control (the link must hold in joint
+        space already: set_mode(HOLD, joint=True))."""
         if self.mode == LinkMode.STOPPED:
             return ControlResult.ESTOP_LATCHED
         if self._execute is None:
             return ControlResult.NO_SETPOINT_RING
+        if bool(joint) != self.joint_space:
+            return ControlResult.WRONG_CONTROL
         if not self.commanding:
             return ControlResult.NOT_COMMANDING
         if self.mode == LinkMode.EXECUTE:
@@ -358,6 +383,7 @@ class FriLink(LinkCommand, LinkSample):
             self._abort_trajectory(TrajectoryState.ABORTED_IMPLAUSIBLE)
             self._enter(LinkMode.HOLD)
             self._hold.set_anchor(self._setpoint.pose)
+            self._hold.set_joint_anchor(self._setpoint.joints)
             self._need_anchor = False
 
     def check_link_loss(self, now_s: float) -> bool:
@@ -408,7 +434,7 @@ class FriLink(LinkCommand, LinkSample):
         _SEQ_PAIR.pack_into(self._tx, _SEQ_PAIR_AT, self.send_seq, krc_seq)
 
         krc_follows = state == FriState.CMD and power != 0  # the KRC executes what we send
-        commanding = krc_follows and control == ControlMode.CART_IMP
+        commanding = krc_follows and control == (ControlMode.POSITION if self.joint_space else ControlMode.CART_IMP)
         if commanding != self._commanding:
             if not commanding and self.mode == LinkMode.EXECUTE:
                 self._abort_trajectory(TrajectoryState.ABORTED_FRI)
@@ -426,7 +452,10 @@ class FriLink(LinkCommand, LinkSample):
 
         setpoint = self._setpoint
         setpoint.observe(self._m_cmd_cart, self._m_cmd_cart_off, self._m_cmd_jnt, self._m_cmd_jnt_off)
-        if commanding and mode != LinkMode.MONITOR:
+        if commanding and mode != LinkMode.MONITOR and self.joint_space:
+            flags |= self._command_joints(mode, self._krc_clock_s)
+            self._c_flags[...] = _JNT_POS_FLAGS
+        elif commanding and mode != LinkMode.MONITOR:
             flags |= self._command_motion(mode, self._krc_clock_s)
             self._c_flags[...] = _CART_IMP_FLAGS
         else:
@@ -434,7 +463,7 @@ class FriLink(LinkCommand, LinkSample):
             self._c_flags[...] = _FLAGS_BY_CONTROL[control]  # control is a plausible enum value
         self._c_cart_pos[...] = setpoint.pose
         self._c_jnt_pos[...] = setpoint.joints
-        self._handshake(mode, state, quality)
+        self._handshake(mode, state, quality, control)
         ft_sample = None
         if lockstep_ft and not ft_poll_error:
             ft_sample = self._collect_ft_lockstep(arrival)

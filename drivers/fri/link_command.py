@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from drivers.fri.codec import FriQuality, FriState, KrlStrategy
+from drivers.fri.codec import ControlMode, FriQuality, FriState, KrlStrategy
 from drivers.fri.link_results import TrajectoryState
 from drivers.fri.motion import ExecuteState
-from drivers.fri.safety import clamp_to_workspace, clamp_wrench
+from drivers.fri.safety import clamp_joints, clamp_to_workspace, clamp_wrench
 from drivers.fri.stats import Counter
 from drivers.types import LinkMode, SafetyFlag
 
@@ -25,14 +25,17 @@ _UNSYNCED_REPORT_CYCLES = 200
 class LinkCommand:
     """The command half of FriLink's cycle; uses FriLink's attributes (its ``__init__`` makes them)."""
 
-    def _handshake(self, mode: LinkMode, state: int, quality: int) -> None:
+    def _handshake(self, mode: LinkMode, state: int, quality: int, control: int) -> None:
         hs, cmd = self.handshake, self._cmd
         if mode in MOTION_MODES:
-            hs.set_strategy(cmd, KrlStrategy.CART_IMP)
-            # CMD is asked for only while our command mirrors the KRC's own,
-            # so entering CMD neither jumps nor raises an interpolation error.
-            in_sync = self._setpoint.pose_in_sync
-            if state == FriState.CMD or (quality >= FriQuality.OK and in_sync):
+            joint = self.joint_space
+            hs.set_strategy(cmd, KrlStrategy.POSITION if joint else KrlStrategy.CART_IMP)
+            # CMD is asked for only while our command mirrors the KRC's own (the field the
+            # wanted controller uses), so entering CMD neither jumps nor raises an interpolation error.
+            in_sync = self._setpoint.joints_in_sync if joint else self._setpoint.pose_in_sync
+            if state == FriState.CMD and control != (ControlMode.POSITION if joint else ControlMode.CART_IMP):
+                hs.request_stop(cmd)  # the strategy changes only in MON: friStop, then friStart with it
+            elif state == FriState.CMD or (quality >= FriQuality.OK and in_sync):
                 hs.request_start(cmd)
             else:
                 hs.clear_request(cmd)
@@ -108,6 +111,38 @@ class LinkCommand:
         self._c_damp[...] = target.damping
         return flags
 
+    def _command_joints(self, mode: LinkMode, now_s: float) -> int:
+        """The joint stream's command (joint position control; ``now_s``: the KRC clock): hold the
+        joints (HOLD, STOPPED) or play the trajectory's, clamped into the joint range, each joint
+        stepping at most its speed per cycle; returns SafetyFlag bits."""
+        flags = 0
+        target = self._target
+        setpoint = self._setpoint
+        setpoint.seed_from_measured(self._m_msr_cart, self._m_msr_jnt)
+        if self._need_anchor:
+            self._need_anchor = False
+            if mode == LinkMode.STOPPED:
+                self._stop_hold.set_joint_anchor(self._m_msr_jnt)
+            else:
+                self._hold.set_joint_anchor(self._m_msr_jnt)
+        if mode == LinkMode.STOPPED:
+            target.jnt_pos[:] = self._stop_hold.anchor_joints
+        elif mode == LinkMode.EXECUTE:
+            state = self._execute.fill(target, now_s)
+            if state != ExecuteState.RUNNING:
+                self._finish_execute(state)
+                flags |= self._sticky_flags
+                target.jnt_pos[:] = self._hold.anchor_joints
+        else:  # HOLD (TEACH is Cartesian: set_mode leaves joint space for it)
+            target.jnt_pos[:] = self._hold.anchor_joints
+        if clamp_joints(target.jnt_pos, self._joint_range_rad):
+            flags |= SafetyFlag.JOINT_LIMIT_CLAMPED
+        if setpoint.follow_joints(target.jnt_pos):
+            flags |= SafetyFlag.STEP_CLAMPED
+            self.stats.count(Counter.STEP_CLAMPS)
+        self._c_tcp_ft[...] = 0.0
+        return flags
+
     def _finish_execute(self, state: ExecuteState) -> None:
         """The trajectory ended: hold its final point (done) or the last
         commanded pose (stalled, broken), except along the translation axes
@@ -115,10 +150,13 @@ class LinkCommand:
         hold takes the measured position instead of pulling the arm toward
         a setpoint it was never meant to reach. The setpoint then ramps
         there under the per-cycle step bound: no jump."""
-        anchor = self._hold.anchor
-        anchor[:] = self._target.cart_pos if state == ExecuteState.DONE else self._setpoint.pose
-        self._relax_compliant_axes(anchor)
-        clamp_to_workspace(anchor, self.limits)
+        if self.joint_space:  # the final joints, or the joints commanded now
+            self._hold.set_joint_anchor(self._target.jnt_pos if state == ExecuteState.DONE else self._setpoint.joints)
+        else:
+            anchor = self._hold.anchor
+            anchor[:] = self._target.cart_pos if state == ExecuteState.DONE else self._setpoint.pose
+            self._relax_compliant_axes(anchor)
+            clamp_to_workspace(anchor, self.limits)
         if state == ExecuteState.DONE:
             self._trajectory_state = TrajectoryState.DONE
         elif state == ExecuteState.STALLED:

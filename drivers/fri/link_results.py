@@ -11,6 +11,7 @@ class ControlResult(enum.IntEnum):
     BAD_TRAJECTORY = 3  # the points in the setpoint ring do not match the request
     BAD_MODE = 4  # not a mode set_mode accepts
     NO_SETPOINT_RING = 5
+    WRONG_CONTROL = 6  # the trajectory needs the other controller (joint position / Cartesian impedance)
 
 
 CONTROL_RESULT_TEXT = {
@@ -21,6 +22,9 @@ CONTROL_RESULT_TEXT = {
     ControlResult.BAD_TRAJECTORY: "the setpoint ring does not hold the announced trajectory",
     ControlResult.BAD_MODE: "set_mode accepts MONITOR, HOLD, TEACH (EXECUTE via execute(), STOPPED via estop())",
     ControlResult.NO_SETPOINT_RING: "this link has no setpoint ring",
+    ControlResult.WRONG_CONTROL: "the link holds in the other controller than this trajectory needs: "
+    "set_mode(HOLD, joint=True) for a joint trajectory (or HOLD for a Cartesian one) and wait until "
+    "status().commanding",
 }
 
 

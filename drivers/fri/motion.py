@@ -1,5 +1,5 @@
-"""Motion sources of the link: what Cartesian impedance setpoint each mode
-asks for this cycle.
+"""Motion sources of the link: what Cartesian impedance setpoint (or, in joint
+position control, what joints) each mode asks for this cycle.
 
 Every source writes into one preallocated MotionTarget (pose, task-frame
 wrench, stiffness, damping; float64). The link then applies the per-cycle
@@ -30,9 +30,10 @@ DEFAULT_DAMPING = (0.7,) * 6
 class MotionTarget:
     """The setpoint a source asks for (float64, FRI layouts)."""
 
-    __slots__ = ("cart_pos", "tcp_ft", "stiffness", "damping")
+    __slots__ = ("cart_pos", "tcp_ft", "stiffness", "damping", "jnt_pos")
 
     def __init__(self):
+        self.jnt_pos = np.zeros(7)  # rad: the joint stream's setpoint
         self.cart_pos = np.zeros(12)
         self.tcp_ft = np.zeros(6)
         self.stiffness = np.zeros(6)
@@ -46,9 +47,13 @@ class HoldSource:
         if self.stiffness.shape != (6,) or self.damping.shape != (6,):
             raise ValueError("hold stiffness and damping need 6 values each [x, y, z, A, B, C]")
         self.anchor = np.zeros(12)
+        self.anchor_joints = np.zeros(7)  # rad: what a hold in joint position control holds
 
     def set_anchor(self, frame) -> None:
         self.anchor[:] = frame
+
+    def set_joint_anchor(self, joints) -> None:
+        self.anchor_joints[:] = joints
 
     def fill(self, target: MotionTarget) -> None:
         target.cart_pos[:] = self.anchor
@@ -139,6 +144,7 @@ class ExecuteSource:
             self._t_current = t_next
         point = records[self.cursor % capacity]
         target.cart_pos[:] = point["cart_pos"]
+        target.jnt_pos[:] = point["jnt_pos"]
         target.tcp_ft[:] = point["tcp_ft"]
         target.stiffness[:] = point["cart_stiffness"]
         target.damping[:] = point["cart_damping"]

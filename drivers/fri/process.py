@@ -50,7 +50,7 @@ _GATE_POLL_S = 0.0002
 _STATUS_CYCLE_FIELDS = (
     "mode", "fri_state", "quality", "control", "power", "commanding", "link_lost", "trajectory_state",
     "trajectory_id", "trajectory_index", "setpoint_cursor", "cycles", "heartbeat_s", "msr_cart_pos",
-    "krc_clock_s", "krc_cycle_s", "answered_krc_seq",
+    "krc_clock_s", "krc_cycle_s", "answered_krc_seq", "joint_space",
 )
 _STATUS_CYCLE_DTYPE = np.dtype({
     "names": list(_STATUS_CYCLE_FIELDS),
@@ -137,9 +137,10 @@ class _LinkLoop:
             rec = ring.records[self.control_cursor % ring.capacity]
             op = int(rec["op"])
             if op == ControlOp.SET_MODE:
-                result = link.set_mode(LinkMode(int(rec["mode"])))
+                result = link.set_mode(LinkMode(int(rec["mode"])), joint=bool(rec["joint"]))
             elif op == ControlOp.START_TRAJECTORY:
-                result = link.start_trajectory(int(rec["trajectory_id"]), int(rec["cursor"]), int(rec["count"]))
+                result = link.start_trajectory(int(rec["trajectory_id"]), int(rec["cursor"]), int(rec["count"]),
+                                               joint=bool(rec["joint"]))
             elif op == ControlOp.ESTOP:
                 result = link.estop()
             elif op == ControlOp.RESET:
@@ -180,6 +181,7 @@ class _LinkLoop:
             link.krc_clock_s,
             link.krc_cycle_s,
             link.answered_krc_seq,
+            link.joint_space,
         )
         if link.hold_reason_count != self._hold_reason_count:  # rare: strings only on change
             self._hold_reason_count = link.hold_reason_count

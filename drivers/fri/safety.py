@@ -21,9 +21,21 @@ FRI_MIN_CYCLE_S = 0.001
 #: KUKA LWR 4+ axis ranges, in FRI's joint order (A1, A2, E1, A3, A4, A5, A6
 #: in DLR's naming; sim/models/lwr4plus.xml has the same).
 LWR_JOINT_LIMITS_RAD = np.deg2rad([170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 170.0])
-#: LWR 4+ maximum axis speeds (110, 110, 128, 128, 204, 184, 184 deg/s, KUKA's
-#: data sheet as published; unconfirmed on the KRC). Only plausibility bounds.
-LWR_JOINT_SPEED_RAD_S = np.deg2rad([110.0, 110.0, 128.0, 128.0, 204.0, 184.0, 184.0])
+#: The axes' names in FRI's joint order, as KUKA's LWR 4+ documentation has them.
+LWR_JOINT_NAMES = ("A1", "A2", "E1", "A3", "A4", "A5", "A6")
+LWR_JOINT_RANGE_DEG = (170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 170.0)
+#: LWR 4+ maximum axis speeds (deg/s, HARDWARE.md section 3 from an open LWR
+#: description; the same values as KUKA's LWR 4+ data sheet, and the thesis
+#: (6.3) reports the real arm stopping when A2 passed its speed limit).
+LWR_JOINT_SPEED_DEG_S = (110.0, 110.0, 128.0, 128.0, 204.0, 184.0, 184.0)
+LWR_JOINT_SPEED_RAD_S = np.deg2rad(LWR_JOINT_SPEED_DEG_S)
+#: Joint accelerations the drives can give (deg/s^2): each axis's maximum torque
+#: (HARDWARE.md: 176, 176, 100, 100, 100, 38, 38 Nm) over the largest inertia it
+#: drives anywhere in the joint ranges (the emulator's LWR 4+ model, bare flange,
+#: gravity aside: 4.53, 4.52, 1.05, 1.05, 0.107, 0.105, 0.060 kg m^2), rounded down.
+#: KUKA publishes no joint accelerations; beyond these the motor cannot follow even
+#: unloaded (tests/fri/test_joint_safety.py recomputes them from the model).
+LWR_JOINT_ACCELERATION_DEG_S2 = (2200.0, 2200.0, 5400.0, 5400.0, 53000.0, 20000.0, 36000.0)
 #: The KRC's Cartesian path speed ceiling ($VEL_MA.CP, 2 m/s on KUKA arms;
 #: unconfirmed for the LWR 4+). No configured speed may exceed it.
 LWR_CARTESIAN_SPEED_M_S = 2.0
@@ -52,6 +64,14 @@ _CEILINGS = {
     "max_start_offset_m": (0.1, "what a trajectory's first point may be from the arm"),
     "watchdog_timeout_s": (1.0, "a stale stream must hold within a second"),
     "link_loss_timeout_s": (5.0, "a silent robot must count as lost within seconds"),
+    "max_start_offset_rad": (0.1, "what a joint trajectory's first point may be from the arm, per joint"),
+}
+#: The per-joint limits (7 values each, FRI joint order, degrees): (ceilings, what they are).
+_JOINT_CEILINGS = {
+    "joint_max_deg": (LWR_JOINT_RANGE_DEG, "the LWR's axis range"),
+    "max_joint_speed_deg_s": (LWR_JOINT_SPEED_DEG_S, "the LWR's axis speed"),
+    "max_joint_acceleration_deg_s2": (LWR_JOINT_ACCELERATION_DEG_S2,
+                                      "the axis's torque over its largest inertia"),
 }
 
 
@@ -78,6 +98,12 @@ class SafetyLimits:
     max_start_offset_m: float = 0.02  # first trajectory point from the current pose
     watchdog_timeout_s: float = 0.05  # execute: no fresh setpoint -> hold
     link_loss_timeout_s: float = 0.1  # no measurement -> link lost
+    # Joint motion (the joint-position stream), 7 values each in FRI joint order, degrees:
+    joint_min_deg: tuple[float, ...] = tuple(-r for r in LWR_JOINT_RANGE_DEG)
+    joint_max_deg: tuple[float, ...] = LWR_JOINT_RANGE_DEG
+    max_joint_speed_deg_s: tuple[float, ...] = LWR_JOINT_SPEED_DEG_S
+    max_joint_acceleration_deg_s2: tuple[float, ...] = LWR_JOINT_ACCELERATION_DEG_S2
+    max_start_offset_rad: float = 0.02  # a joint trajectory's first point from the measured joints, per joint
 
     def __post_init__(self) -> None:
         """Refuse anything but numbers, limits beyond what the arm can do, and
@@ -96,8 +122,9 @@ class SafetyLimits:
             value = getattr(self, name)
             if any(abs(v) > LWR_REACH_M for v in value):
                 raise ValueError(f"{name} {tuple(value)} reaches beyond {LWR_REACH_M} m from the base (the LWR's reach)")
+        self._check_joint_limits()
         for name, value in self.__dict__.items():
-            if name.startswith("workspace"):
+            if name.startswith("workspace") or name in _JOINT_CEILINGS or name == "joint_min_deg":
                 continue
             if not (_is_number(value) and value > 0):
                 raise ValueError(f"safety limit {name} must be a positive number, got {value!r}")
@@ -109,6 +136,42 @@ class SafetyLimits:
                 f"safety limit stop_force_n ({self.stop_force_n:g} N) must exceed max_force_n ({self.max_force_n:g} N): "
                 "a commanded press would latch the e-stop"
             )
+
+    def _check_joint_limits(self) -> None:
+        for name in ("joint_min_deg", "joint_max_deg", "max_joint_speed_deg_s", "max_joint_acceleration_deg_s2"):
+            value = getattr(self, name)
+            if not (isinstance(value, (tuple, list)) and len(value) == 7 and all(_is_number(v) for v in value)):
+                raise ValueError(f"{name} must be 7 numbers (degrees, A1 A2 E1 A3 A4 A5 A6), got {value!r}")
+            object.__setattr__(self, name, tuple(float(v) for v in value))
+        for name, (ceilings, what) in _JOINT_CEILINGS.items():
+            for joint, value, ceiling in zip(LWR_JOINT_NAMES, getattr(self, name), ceilings):
+                if name != "joint_max_deg" and not value > 0:
+                    raise ValueError(f"safety limit {name} of {joint} must be positive, got {value:g}")
+                if value > ceiling:
+                    raise ValueError(f"safety limit {name} of {joint} = {value:g} exceeds {ceiling:g} ({what})")
+        for joint, lo, hi, r in zip(LWR_JOINT_NAMES, self.joint_min_deg, self.joint_max_deg, LWR_JOINT_RANGE_DEG):
+            if lo < -r:
+                raise ValueError(f"safety limit joint_min_deg of {joint} = {lo:g} is below -{r:g} (the LWR's axis range)")
+            if lo >= hi:
+                raise ValueError(f"joint range of {joint} is empty: joint_min_deg {lo:g} must be below "
+                                 f"joint_max_deg {hi:g}")
+
+    @property
+    def joint_range_rad(self) -> tuple[tuple[float, float], ...]:
+        """(min, max) per joint, rad (floats: the per-cycle clamp reads them)."""
+        return tuple(zip(np.deg2rad(self.joint_min_deg).tolist(), np.deg2rad(self.joint_max_deg).tolist()))
+
+    @property
+    def joint_min_rad(self) -> np.ndarray:
+        return np.deg2rad(self.joint_min_deg)
+
+    @property
+    def joint_max_rad(self) -> np.ndarray:
+        return np.deg2rad(self.joint_max_deg)
+
+    @property
+    def max_joint_speed_rad_s(self) -> np.ndarray:
+        return np.deg2rad(self.max_joint_speed_deg_s)
 
     def check_cycle(self, cycle_s: float) -> None:
         """Refuse per-cycle steps that let a setpoint move faster than the
@@ -315,6 +378,21 @@ def clamp_to_workspace(frame: np.ndarray, limits: SafetyLimits) -> bool:
             moved = True
         elif value > hi:
             frame[col] = hi
+            moved = True
+    return moved
+
+
+def clamp_joints(joints: np.ndarray, joint_range_rad) -> bool:
+    """Clip ``joints`` (7 rad, in place) into ``joint_range_rad`` (SafetyLimits.joint_range_rad,
+    made once: this runs every cycle); True if any moved."""
+    moved = False
+    for j, (lo, hi) in enumerate(joint_range_rad):
+        value = joints[j]
+        if value < lo:
+            joints[j] = lo
+            moved = True
+        elif value > hi:
+            joints[j] = hi
             moved = True
     return moved
 

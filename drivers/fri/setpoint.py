@@ -5,7 +5,8 @@ INVARIANT (setpoint continuity): every cartPos and jntPos the link sends is
 module. Whenever the KRC follows the command (FRI CMD, drives on), each
 change from one command to the next is at most the per-cycle bound
 (translation ``step_m``, rotation ``step_rad``, each joint
-``joint_step_rad``) whatever the path: mirror, ramp, hold, teach, execute,
+``joint_step_rad``, or while the link streams joints in joint position
+control each joint its configured speed over one cycle) whatever the path: mirror, ramp, hold, teach, execute,
 e-stop, a mode change, or the KRC passing MON -> CMD -> MON.
 
 The only change beyond the bound is a re-seed: jumping exactly onto the
@@ -58,6 +59,8 @@ class ContinuousSetpoint:
     def __init__(self, limits: SafetyLimits, cycle_s: float = 0.001, quiet_cycles: int = QUIET_CYCLES):
         self.step_m, self.step_rad = step_bounds(limits, cycle_s)
         self.joint_step_rad = float(limits.max_joint_step_rad)
+        # the joint stream: each joint at most its configured speed over one cycle
+        self.joint_stream_steps_rad = (limits.max_joint_speed_rad_s * cycle_s).tolist()
         self.quiet_cycles = int(quiet_cycles)
         self._limiter = StepLimiter(self.step_m, self.step_rad)
         self.pose = np.zeros(12)
@@ -77,6 +80,27 @@ class ContinuousSetpoint:
         self._quiet = 0
         clamped = self._limiter.step(self.pose, target_pose)
         self._step_joints(self._krc_joints.tolist())
+        self.pose_in_sync = self.joints_in_sync = False
+        return clamped
+
+    def follow_joints(self, target_joints: np.ndarray) -> bool:
+        """One bounded step of the joints toward ``target_joints`` (7, rad; the KRC follows joint
+        position commands): each joint at most its configured speed over one cycle. The pose
+        steps toward the KRC's commanded pose (in joint control: the measured one). True if a
+        joint was clamped."""
+        self._quiet = 0
+        self._limiter.step(self.pose, self._krc_pose)
+        q = self.joints.tolist()
+        clamped = False
+        stepped = []
+        for qi, ti, bound in zip(q, target_joints.tolist(), self.joint_stream_steps_rad):
+            d = ti - qi
+            if d > bound:
+                d, clamped = bound, True
+            elif d < -bound:
+                d, clamped = -bound, True
+            stepped.append(qi + d)
+        self.joints[:] = stepped
         self.pose_in_sync = self.joints_in_sync = False
         return clamped
 

@@ -52,6 +52,7 @@ CONTROL_DTYPE = np.dtype(
         ("trajectory_id", "<u4"),
         ("count", "<u4"),
         ("cursor", "<u8"),  # setpoint ring position of point 0
+        ("joint", "u1"),  # set mode HOLD / start trajectory: 1 in joint position control, 0 Cartesian impedance
     ]
 )
 
@@ -86,6 +87,7 @@ STATUS_DTYPE = np.dtype(
         ("krc_cycle_s", "<f8"),  # the KRC's cycle as its last measurement states it (s)
         ("lockstep_fault", "S160"),  # lockstep: why a cycle could not be computed as it must
         ("answered_krc_seq", "<i4"),  # sendSeqCount of the last measurement answered (-1: none yet)
+        ("joint_space", "u1"),  # 1: the link wants joint position control (a joint hold or trajectory)
         ("ft_connected", "u1"),  # 1 when the configured F/T sensor answered at start
         ("ft_serial", "S16"),
         ("ft_error", "S160"),  # why the F/T sensor is not polled

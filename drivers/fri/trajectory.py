@@ -2,7 +2,9 @@
 
 ``point_to_point`` moves the TCP from one frame to another along a straight
 line with a minimum-jerk time law, the rotation along the geodesic (slerp);
-``from_samples`` wraps arbitrary per-cycle poses and forces (a DMP rollout).
+``from_samples`` wraps arbitrary per-cycle poses and forces (a DMP rollout);
+``from_joint_samples`` and ``joint_point_to_point`` build joint-position
+trajectories (the link's joint stream, checked by drivers/fri/joint_safety.py).
 Frames are FRI 12-float [R|p] rows or 4x4 matrices, metres; forces are
 task-frame [Fx, Fy, Fz, Tz, Ty, Tx] (N, Nm). Every result still goes through
 ``LinkClient.execute``, which checks it against the safety limits.
@@ -13,6 +15,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from drivers.fri.codec import frame_to_matrix, frames_to_rotations_positions
+from drivers.fri.lwr_kinematics import flange_poses
 from drivers.fri.motion import DEFAULT_DAMPING, DEFAULT_HOLD_STIFFNESS
 from drivers.types import SETPOINT_DTYPE
 
@@ -69,3 +72,36 @@ def path_length_m(points: np.ndarray) -> float:
 def peak_force_n(points: np.ndarray) -> float:
     """Largest commanded force norm (N)."""
     return float(np.linalg.norm(points["tcp_ft"][:, :3], axis=1).max(initial=0.0))
+
+
+def from_joint_samples(t_s, q_rad) -> np.ndarray:
+    """Points of a joint-position trajectory: per-sample times (s) and joints (n, 7) rad. Their
+    cart_pos is the flange's pose by the forward kinematics (for plots; the link commands the joints)."""
+    t_s = np.asarray(t_s, dtype=float)
+    q = np.asarray(q_rad, dtype=float).reshape(len(t_s), 7)
+    points = np.zeros(len(t_s), SETPOINT_DTYPE)
+    points["index"] = np.arange(len(t_s))
+    points["count"] = len(t_s)
+    points["t_s"] = t_s - t_s[0]
+    points["jnt_pos"] = q
+    points["cart_pos"] = flange_poses(q)[:, :3, :].reshape(len(t_s), 12)
+    return points
+
+
+def joint_point_to_point(q_start, q_goal, duration_s: float, dt_s: float = 0.001) -> np.ndarray:
+    """A rest-to-rest joint move (minimum jerk, every joint alike) in ``duration_s`` seconds."""
+    if not duration_s > 0 or not dt_s > 0:
+        raise ValueError("duration_s and dt_s must be positive")
+    a, b = np.asarray(q_start, dtype=float), np.asarray(q_goal, dtype=float)
+    n = int(round(duration_s / dt_s)) + 1
+    s = minimum_jerk(np.linspace(0.0, 1.0, n))
+    return from_joint_samples(np.arange(n) * dt_s, a + s[:, None] * (b - a))
+
+
+def joint_move_duration_s(q_start, q_goal, speed_rad_s, acceleration_rad_s2) -> float:
+    """The shortest minimum-jerk duration (s) that keeps every joint within its speed and
+    acceleration (per-joint arrays): peaks 1.875 d / T and 5.774 d / T^2."""
+    d = np.abs(np.asarray(q_goal, dtype=float) - np.asarray(q_start, dtype=float))
+    speed = 1.875 * d / np.asarray(speed_rad_s, dtype=float)
+    accel = np.sqrt(5.774 * d / np.asarray(acceleration_rad_s2, dtype=float))
+    return float(max(speed.max(), accel.max()))
