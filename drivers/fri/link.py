@@ -255,8 +255,9 @@ class FriLink(LinkCommand, LinkSample):
         if mode not in (LinkMode.MONITOR, LinkMode.HOLD, LinkMode.TEACH) or (joint and mode != LinkMode.HOLD):
             return ControlResult.BAD_MODE
         self._enter(LinkMode(mode))
-        if mode != LinkMode.MONITOR:
+        if mode != LinkMode.MONITOR and bool(joint) != self.joint_space:
             self.joint_space = bool(joint)
+            self._commanding = False  # not in the wanted controller until a measurement says so
         return ControlResult.OK
 
     def start_trajectory(self, trajectory_id: int, cursor: int, count: int, now_s: float | None = None,
