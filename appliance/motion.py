@@ -115,8 +115,13 @@ def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
 
 
 def stream(client, points: np.ndarray, *, timeout_s: float | None = None, what: str = "the motion",
-           watch: Watcher | None = None, connect_timeout_s: float = 10.0) -> MotionEnd:
+           watch: Watcher | None = None, connect_timeout_s: float = 10.0, joint: bool = False) -> MotionEnd:
     """Pre-check, execute and watch ``points`` (SETPOINT_DTYPE) on ``client`` (a LinkClient).
+
+    ``joint``: the points' joints (``jnt_pos``) in joint position control (checked against the
+    joint limits, drivers/fri/joint_safety.py); otherwise their poses in Cartesian impedance. When
+    the link holds in the other controller it is switched first (the KRC passes through MON, the
+    arm holding), and a motion stopped early holds in the controller it ran in.
 
     Returns how it ended (done, aborted by the link, or stopped by ``watch``); raises
     MotionRefused before anything moves, MotionTimeout (robot put on hold) after
@@ -128,6 +133,12 @@ def stream(client, points: np.ndarray, *, timeout_s: float | None = None, what: 
     """
     duration = float(points["t_s"][-1]) if len(points) else 0.0
     limit = timeout_s if timeout_s is not None else 10.0 + 20.0 * duration  # a loaded host runs the emulator slower
+    if client.status().joint_space != joint:
+        try:
+            client.set_mode(LinkMode.HOLD, joint=joint)
+        except LinkCommandError as exc:
+            raise MotionAborted(f"{what}: the robot cannot switch to "
+                                f"{'joint position' if joint else 'Cartesian impedance'} control ({exc})") from None
     for attempt in range(START_ATTEMPTS):
         try:
             client.wait_commanding(connect_timeout_s)
@@ -135,7 +146,7 @@ def stream(client, points: np.ndarray, *, timeout_s: float | None = None, what: 
             raise MotionAborted(f"{what}: the robot is not commanding ({exc})") from None
         reader = client.samples() if watch is not None else None
         try:
-            trajectory_id = client.execute(points)
+            trajectory_id = client.execute(points, joint=joint)
             break
         except TrajectoryRejected as exc:
             raise MotionRefused(f"motion refused: {exc}") from None
@@ -156,7 +167,7 @@ def stream(client, points: np.ndarray, *, timeout_s: float | None = None, what: 
                     chunks.append(mine)
                     reason = watch(mine)
                     if reason is not None:
-                        client.set_mode(LinkMode.HOLD)
+                        client.set_mode(LinkMode.HOLD, joint=joint)
                         return MotionEnd(client.status(), reason, np.concatenate(chunks))
         if ours and (status.trajectory_state != TrajectoryState.RUNNING or status.mode == LinkMode.STOPPED):
             if reader is not None:
@@ -167,7 +178,7 @@ def stream(client, points: np.ndarray, *, timeout_s: float | None = None, what: 
             return MotionEnd(status, None, np.concatenate(chunks) if chunks else None)
         if (status.krc_clock_s if held else time.monotonic()) > deadline:
             try:
-                client.set_mode(LinkMode.HOLD)
+                client.set_mode(LinkMode.HOLD, joint=joint)
             except LinkCommandError:
                 pass
             raise MotionTimeout(f"{what} did not finish within {limit:.0f} s{' of emulator time' if held else ''} "

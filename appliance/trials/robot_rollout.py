@@ -2,21 +2,20 @@
 
 The rollout's DMP gives the task's joint trajectory at 1 kHz (sim/tasks: the cup's planar
 inverse kinematics, or the basketball's three moved joints with the rest at home), held at
-its last point up to the task's rollout duration as in-process. The link commands Cartesian
-impedance (drivers/fri: the KRC follows the commanded TCP pose; it has no joint-trajectory
-stream), so the joint trajectory becomes the TCP poses of the LWR 4+'s forward kinematics
-(sim/models/lwr4plus.xml, the flange), carried to the KRC's TCP frame by the flange-to-TCP
-offset measured at the start (the reported pose against the kinematics at the measured
-joints), streamed at the KRC's full stiffness (5000 N/m, 300 Nm/rad).
+its last point up to the task's rollout duration as in-process. The link streams it as it is,
+in the KRC's joint position control (drivers/fri: the joint stream, FRI POSITION), the control
+law the in-process tasks model; the thesis moves the joints too.
 
 One rollout, through the checked-motion module (appliance/motion.py) like every other motion:
 
-1. the whole trajectory is checked against the safety limits first (speed, acceleration,
-   workspace, ...); a refusal is a failed rollout (reward 0) with the limit named in
-   ``info["refused"]``, and nothing moves;
+1. the whole trajectory is checked against the safety limits first (drivers/fri/joint_safety.py:
+   joint ranges, axis speeds and accelerations, the workspace on the forward kinematics of the
+   TCP, whose offset from the flange is measured at the start: the reported pose against the
+   kinematics at the measured joints); a refusal is a failed rollout (reward 0) with the axis
+   and the limit named in ``info["refused"]``, and nothing moves;
 2. on a real robot the operator confirms before anything moves (``confirm``);
-3. a checked move to the trajectory's first pose, then the arm settles; on the emulator its
-   task ball is armed (control op ``task_begin``, sim/task_emulation.py: the ball placed on
+3. a checked joint move (minimum jerk) to the trajectory's first joints, then the arm settles;
+   on the emulator its task ball is armed (control op ``task_begin``, sim/task_emulation.py: the ball placed on
    the arm as it stands, in the target environment's air);
 4. the trajectory is streamed and watched every cycle (the link's checks: a stopped link or
    a latched force stop ends it, the robot holding: a failed rollout with ``info["aborted"]``);
@@ -26,27 +25,26 @@ One rollout, through the checked-motion module (appliance/motion.py) like every 
 from __future__ import annotations
 
 import time
-from functools import lru_cache
 from typing import Callable
 
-import mujoco
 import numpy as np
 
 from appliance import motion
 from appliance.errors import UserError
 from appliance.motion import CheckedMotion, MotionError, MotionRefused
 from appliance.trials.skill_tasks import RolloutRequest, RolloutResult, demonstration_dmp, policy_path
-from drivers.fri.codec import frame_to_matrix
-from drivers.fri.safety import (LWR_MAX_ROTATIONAL_STIFFNESS_NM_RAD, LWR_MAX_TRANSLATIONAL_STIFFNESS_N_M,
-                                TrajectoryRejected, check_trajectory)
-from drivers.fri.trajectory import from_samples
+from drivers.fri.joint_safety import check_joint_trajectory
+from drivers.fri.lwr_kinematics import flange_to_tcp
+from drivers.fri.safety import TrajectoryRejected
+from drivers.fri.trajectory import from_joint_samples, joint_move_duration_s, joint_point_to_point
 from sim.control import EmulatorControlError
 from sim.tasks import ball_in_cup, basketball
-from sim.tasks.scene import MODELS_DIR, SceneError
+from sim.tasks.scene import SceneError
 
 PERIOD_S = 0.001
-STIFFNESS = (LWR_MAX_TRANSLATIONAL_STIFFNESS_N_M,) * 3 + (LWR_MAX_ROTATIONAL_STIFFNESS_NM_RAD,) * 3
-DAMPING = (0.7,) * 6
+#: The move to a rollout's start keeps every axis within this share of its speed and acceleration limits.
+START_MOVE_SHARE = 0.5
+START_MOVE_MIN_S = 1.0
 Confirm = Callable[[RolloutRequest, int, str], None]
 
 
@@ -63,42 +61,21 @@ def joint_trajectory(request: RolloutRequest) -> np.ndarray:
     return np.vstack([q, np.repeat(q[-1:], max(0, n - len(q)), axis=0)])[:n]
 
 
-@lru_cache(maxsize=1)
-def _arm_model() -> tuple[mujoco.MjModel, int]:
-    model = mujoco.MjModel.from_xml_path(str(MODELS_DIR / "lwr4plus.xml"))
-    return model, model.site("flange").id
-
-
-def flange_poses(q: np.ndarray) -> np.ndarray:
-    """Forward kinematics of the LWR 4+: the flange's pose (T, 4, 4) in the base frame, metres."""
-    model, site = _arm_model()
-    data = mujoco.MjData(model)
-    q = np.atleast_2d(q)
-    poses = np.tile(np.eye(4), (len(q), 1, 1))
-    for i, qi in enumerate(q):
-        data.qpos[:7] = qi
-        mujoco.mj_kinematics(model, data)
-        poses[i, :3, :3] = data.site_xmat[site].reshape(3, 3)
-        poses[i, :3, 3] = data.site_xpos[site]
-    return poses
-
-
-def tcp_trajectory(q: np.ndarray, flange_to_tcp: np.ndarray) -> np.ndarray:
-    """SETPOINT_DTYPE points of the TCP poses of joint trajectory q (T, 7) at full stiffness."""
-    poses = flange_poses(q) @ flange_to_tcp
-    t = np.arange(len(q)) * PERIOD_S
-    return from_samples(t, poses[:, :3, :3], poses[:, :3, 3], np.zeros((len(q), 6)), STIFFNESS, DAMPING)
+def joint_points(q: np.ndarray) -> np.ndarray:
+    """SETPOINT_DTYPE points of joint trajectory q (T, 7) rad at 1 kHz, for the joint stream."""
+    return from_joint_samples(np.arange(len(q)) * PERIOD_S, q)
 
 
 def limits_refusal(task: str, limits) -> str:
-    """Why the safety limits refuse the task's demonstrated motion (its flange trajectory), or ""."""
+    """Why the safety limits refuse the task's demonstrated motion (its joint trajectory, the
+    workspace on the flange), or ""."""
     request = RolloutRequest(task, demonstration_dmp(task).weights, 0.0, 1, 0)
     try:
-        check_trajectory(tcp_trajectory(joint_trajectory(request), np.eye(4)), limits)
+        check_joint_trajectory(joint_points(joint_trajectory(request)), limits)
     except TrajectoryRejected as exc:
         return (f"the safety limits refuse the {task} demonstration ({exc}): target rollouts like it fail "
-                "without moving; the LWR's own ceilings are max_speed_m_s = 2, max_acceleration_m_s2 = 20 "
-                "([limits] in appliance.toml)")
+                "without moving; the LWR 4+'s own axis speeds are 110, 110, 128, 128, 204, 184, 184 deg/s "
+                "(A1 A2 E1 A3 A4 A5 A6; [limits] max_joint_speed_deg_s in appliance.toml may only lower them)")
     return ""
 
 
@@ -137,15 +114,17 @@ class RobotRollouts:
             q = joint_trajectory(request)
         except SceneError as exc:
             return RolloutResult(0.0, False, {"refused": str(exc)})
-        points = tcp_trajectory(q, self._flange_to_tcp())
+        points = joint_points(q)
+        limits = self.app.client.limits
+        q_now, tcp = self._measured_joints_and_tcp()
         try:  # the whole rollout against the limits before the arm even goes to its start
-            check_trajectory(points, self.app.client.limits)
+            check_joint_trajectory(points, limits, flange_to_tcp=tcp)
         except TrajectoryRejected as exc:
             return RolloutResult(0.0, False, {"refused": f"motion refused: {exc}"})
         if self.judge == "operator" and self.confirm is not None:
             self.confirm(request, seq, phase)  # before anything moves: the move to the start, then the rollout
         try:
-            self.mover.move_to(frame_to_matrix(points["cart_pos"][0]), "the rollout's start")
+            self._move_to_joints(q_now, q[0], limits)
             self.mover.settle()
         except MotionError as exc:
             return RolloutResult(0.0, False, {"refused": str(exc)})
@@ -156,7 +135,7 @@ class RobotRollouts:
                           seed=int(request.seed), duration_s=len(points) * PERIOD_S)
         aborted = None
         try:
-            end = motion.stream(self.app.client, points, what=f"target rollout {seq + 1}")
+            end = motion.stream(self.app.client, points, what=f"target rollout {seq + 1}", joint=True)
             if not end.done:
                 aborted = f"the rollout stopped early ({end.status.trajectory_state.name.lower()}); the robot holds"
         except MotionRefused as exc:  # e.g. the arm not at the start after all: nothing moved
@@ -175,15 +154,26 @@ class RobotRollouts:
             return RolloutResult(0.0, False, {**result.info, "aborted": aborted})
         return result
 
-    def _flange_to_tcp(self) -> np.ndarray:
-        """The TCP in the flange frame: the KRC's reported pose against the kinematics at its joints."""
+    def _measured_joints_and_tcp(self) -> tuple[np.ndarray, np.ndarray]:
+        """The measured joints (7, rad) and the TCP in the flange frame (the KRC's reported pose
+        against the kinematics at its joints)."""
         self.app.wait_connected()
         sample = self.app.recent_samples(0.05)
         if len(sample) == 0:
             raise UserError("no measurement from the robot: is the link up?")
         q = np.asarray(sample["msr_jnt_pos"][-1], dtype=float)
-        T_tcp = frame_to_matrix(sample["msr_cart_pos"][-1])
-        return np.linalg.inv(flange_poses(q)[0]) @ T_tcp
+        return q, flange_to_tcp(q, sample["msr_cart_pos"][-1])
+
+    def _move_to_joints(self, q_now: np.ndarray, q_goal: np.ndarray, limits) -> None:
+        """A checked minimum-jerk joint move to ``q_goal``, every axis within START_MOVE_SHARE of its limits."""
+        duration = max(START_MOVE_MIN_S, joint_move_duration_s(
+            q_now, q_goal, START_MOVE_SHARE * limits.max_joint_speed_rad_s,
+            START_MOVE_SHARE * np.deg2rad(limits.max_joint_acceleration_deg_s2)))
+        end = motion.stream(self.app.client, joint_point_to_point(q_now, q_goal, duration, PERIOD_S),
+                            what="the move to the rollout's start", joint=True)
+        if not end.done:
+            raise motion.MotionAborted(f"the move to the rollout's start stopped early "
+                                       f"({end.status.trajectory_state.name.lower()}); the robot holds")
 
 
 def _ask_emulator(control, op: str, **args) -> dict:

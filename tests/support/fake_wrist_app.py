@@ -46,6 +46,7 @@ class Status:
     error: str = ""
     trajectory_state: TrajectoryState = TrajectoryState.DONE
     commanding: bool = True
+    joint_space: bool = False
 
 
 class FakeClient:

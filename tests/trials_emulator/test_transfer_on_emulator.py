@@ -22,9 +22,8 @@ from drivers.fri.codec import frame_to_matrix
 
 ROOT = Path(__file__).resolve().parents[2]
 TASK = "ball-in-a-cup"
-#: The LWR's own ceilings (drivers/fri/safety.py): the default limits (0.6 m/s) refuse any swing.
-FAST_LIMITS = dict(max_speed_m_s=2.0, max_acceleration_m_s2=20.0, max_angular_speed_rad_s=6.0, max_step_m=0.002,
-                   max_step_rad=0.006, link_loss_timeout_s=1.0, watchdog_timeout_s=0.5)
+#: Target rollouts stream joints (the LWR 4+'s own axis limits by default); a loaded host gets time.
+FAST_LIMITS = dict(link_loss_timeout_s=1.0, watchdog_timeout_s=0.5)
 
 
 @pytest.fixture(scope="module")
@@ -41,8 +40,9 @@ def app(tmp_path_factory):
 
 
 def _slow_swing(seed: int = 3) -> RolloutRequest:
-    # Half the demonstration's forcing: a smaller swing (peak 1.1 m/s) that the limits let run.
-    return RolloutRequest(TASK, demonstration_dmp(TASK).weights * 0.5, 37.0, 1, seed)
+    # A quarter of the demonstration's forcing: the swing A3's 128 deg/s lets run (the scripted
+    # swing needs 458 deg/s of it, half the forcing 216); the ball stays below the rim.
+    return RolloutRequest(TASK, demonstration_dmp(TASK).weights * 0.25, 37.0, 1, seed)
 
 
 def test_a_target_rollout_runs_over_fri_and_the_emulator_scores_the_ball(app):
@@ -53,12 +53,13 @@ def test_a_target_rollout_runs_over_fri_and_the_emulator_scores_the_ball(app):
     elapsed = time.perf_counter() - started
     assert "refused" not in result.info and "aborted" not in result.info, result.info
     assert result.info["emulator_cycles"] == len(joint_trajectory(request)) - 1  # the ball steps a cycle behind
-    # The ball as the in-process task has it, but through the KRC's Cartesian impedance instead
-    # of its joint position law: measured 4 cm lower at the top of the swing, 4 cm off at the end.
+    # The ball as the in-process task has it: the same joint motion under the same joint position law
     in_process = run_rollout(request)
+    print("emulated vs in-process ball:", {k: (result.info[k], in_process.info[k]) for k in
+                                          ("max_height_above_rim_m", "final_height_m", "final_radial_m")})
     assert result.success == in_process.success
-    assert result.info["max_height_above_rim_m"] == pytest.approx(in_process.info["max_height_above_rim_m"], abs=0.06)
-    assert result.info["final_height_m"] == pytest.approx(in_process.info["final_height_m"], abs=0.06)
+    assert result.info["max_height_above_rim_m"] == pytest.approx(in_process.info["max_height_above_rim_m"], abs=0.01)
+    assert result.info["final_height_m"] == pytest.approx(in_process.info["final_height_m"], abs=0.01)
     assert result.info["max_string_stretch"] < 0.01
     # the arm ended where the rollout's last pose puts the cup (forward kinematics + the measured TCP offset)
     q_end = app.recent_samples(0.01)["msr_jnt_pos"][-1]
@@ -84,15 +85,16 @@ def test_with_target_operator_the_rollout_runs_after_the_confirmation_and_the_op
     assert not result.success and result.info["miss_distance_cm"] == 12.0
     refused = RobotRollouts(app, "operator", confirm=confirm, ask=ask)(
         RolloutRequest(TASK, demonstration_dmp(TASK).weights, 37.0, 1, 0), 8, "target walk")
-    assert "max speed" in refused.info["refused"] and len(events) == 2  # nobody asked: nothing ran
+    assert "max joint speed A3" in refused.info["refused"] and len(events) == 2  # nobody asked: nothing ran
 
 
 def test_a_rollout_the_limits_refuse_fails_with_the_refusal_and_nothing_moves(app):
     before = frame_to_matrix(app.client.status().msr_cart_pos)
-    request = RolloutRequest(TASK, demonstration_dmp(TASK).weights, 37.0, 1, 0)  # the cup passes 2 m/s
+    request = RolloutRequest(TASK, demonstration_dmp(TASK).weights, 37.0, 1, 0)  # A3 at 458 deg/s
     result = RobotRollouts(app, "emulator")(request, 1, "target walk")
     assert not result.success and result.reward == 0.0
-    assert "motion refused" in result.info["refused"] and "max speed" in result.info["refused"]
+    assert "motion refused" in result.info["refused"]
+    assert "max joint speed A3" in result.info["refused"] and "limit 128 deg/s" in result.info["refused"]
     after = frame_to_matrix(app.client.status().msr_cart_pos)
     assert np.linalg.norm(after[:3, 3] - before[:3, 3]) < 1e-3
 
@@ -138,13 +140,13 @@ def test_appliance_trial_transfer_target_emulator_from_the_command_line(tmp_path
                           "--budget", "2", "--initial-budget", "30", "--target-samples", "1", "--seed", "4"],
                          capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
-    # the default limits (0.6 m/s) refuse these swings: said at the start, and per rollout
+    # the LWR's axis speeds refuse these swings: said at the start, and per rollout
     assert "warning: the safety limits refuse the ball-in-a-cup demonstration" in run.stderr
     assert Path(run.stdout.strip().splitlines()[-1]).is_file()
     with TrialStore(data_dir) as store:
         (trial,) = store.trials()
         target = [r for r in store.rollouts(trial.id) if r.phase.startswith("target")]
-    assert target and all(r.source == "emulator" and "max speed" in r.info["refused"] for r in target)
+    assert target and all(r.source == "emulator" and "max joint speed" in r.info["refused"] for r in target)
 
 
 def test_the_panel_service_asks_to_run_a_target_rollout_then_for_its_outcome(app, tmp_path):
