@@ -3,10 +3,11 @@
 The appliance (its link in its own process) and the lockstep emulator (its own process, scene
 ball-in-a-cup: the bare arm with the task's ball, sim/task_emulation.py), the appliance holding
 the clock as `appliance trial transfer --target emulator` does. Each rollout: the checks, the
-move back to the swing's start, the 3 s swing streamed over FRI, the ball scored by the
-emulator (appliance/trials/robot_rollout.py). The swing is half the demonstration's forcing
-(peak 1.1 m/s): the demonstration itself (2.2 m/s) is beyond the LWR's 2 m/s ceiling and is
-refused without moving. Same-run baselines: the same rollout in-process (MuJoCo in C), and the
+joint move back to the swing's start, the 3 s swing's joints streamed over FRI in joint position
+control, the ball scored by the emulator (appliance/trials/robot_rollout.py). The swing is a
+quarter of the demonstration's forcing, the most the LWR 4+'s A3 (128 deg/s) lets run: the
+demonstration itself needs 458 deg/s of A3 and is refused without moving. Also printed: how far
+the emulated ball ends from the in-process task's on the same joint motion. Same-run baselines: the same rollout in-process (MuJoCo in C), and the
 emulator's own step cost of the task ball per FRI cycle (the ball's scene stepped once with the
 arm's state copied in).
 
@@ -31,12 +32,11 @@ from appliance.trials.skill_tasks import RolloutRequest, demonstration_dmp, run_
 from sim.task_emulation import TaskEmulation  # noqa: E402
 
 TASK = "ball-in-a-cup"
-LIMITS = dict(max_speed_m_s=2.0, max_acceleration_m_s2=20.0, max_angular_speed_rad_s=6.0, max_step_m=0.002,
-              max_step_rad=0.006, link_loss_timeout_s=1.0, watchdog_timeout_s=0.5)
+LIMITS = dict(link_loss_timeout_s=1.0, watchdog_timeout_s=0.5)
 
 
 def _request(seed: int) -> RolloutRequest:
-    return RolloutRequest(TASK, demonstration_dmp(TASK).weights * 0.5, 37.0, 1, seed)
+    return RolloutRequest(TASK, demonstration_dmp(TASK).weights * 0.25, 37.0, 1, seed)
 
 
 def _ball_step_us(cycles: int = 3000) -> float:
@@ -78,11 +78,16 @@ def main() -> None:
         rollouts = RobotRollouts(app, "emulator")
         rollouts(_request(100), 0, "warm-up")   # the first move to the swing's start
         start = time.perf_counter()
+        gaps = []
         for seed in range(args.rollouts):
             result = rollouts(_request(seed), seed + 1, "bench")
             assert "refused" not in result.info and "aborted" not in result.info, result.info
+            gaps.append(result.info)
         rate = args.rollouts / (time.perf_counter() - start)
     print(f"BENCH emulated_target_rollouts_per_s {rate:.3f} rollouts/s")
+    gap = max(max(abs(info[k] - ref.info[k]) for k in ("final_height_m", "final_radial_m", "max_height_above_rim_m"))
+              for info, ref in zip(gaps, (run_rollout(_request(seed)) for seed in range(args.rollouts))))
+    print(f"BENCH emulated_target_ball_gap_mm {1000 * gap:.3f} mm")
     print(f"BENCH emulated_target_vs_in_process {rate / in_process:.4f} ratio")
 
 
