@@ -224,3 +224,32 @@ def test_start_refuses_a_ring_position_without_the_trajectory(bench):
     assert bench.link.start_trajectory(8, cursor, 5) == ControlResult.BAD_TRAJECTORY
     assert bench.link.start_trajectory(7, cursor + 1, 4) == ControlResult.BAD_TRAJECTORY
     assert bench.link.start_trajectory(7, cursor, 5) == ControlResult.OK
+
+
+def test_link_loss_during_a_joint_stream_resumes_holding_the_joints_where_the_arm_is(make_bench):
+    from drivers.fri.codec import ControlMode
+    from drivers.fri.trajectory import joint_point_to_point
+
+    bench = make_bench(limits=SafetyLimits(link_loss_timeout_s=0.03))
+    bench.krc.msr["control"] = ControlMode.POSITION  # the KRL program applied strategy 10 (the fake does not switch)
+    assert bench.link.set_mode(LinkMode.HOLD, joint=True) == ControlResult.OK
+    cmd = bench.run(3)
+    assert bench.link.commanding and int(cmd["cmd_flags"]) == 0x0001 and int(cmd["krl_int"][1]) == 10
+    q0 = np.array(bench.krc.msr["msr_jnt_pos"], dtype=float)
+    points = joint_point_to_point(q0, q0 + 0.3, 1.0)
+    points["trajectory_id"] = 1
+    assert bench.link.start_trajectory(1, _load(bench, points), len(points), joint=True) == ControlResult.OK
+    bench.run(3)
+    t0 = time.monotonic()
+    while not bench.link.link_lost and time.monotonic() - t0 < 1.0:
+        assert not bench.link.poll()  # nothing arrives
+    assert bench.link.trajectory_state == TrajectoryState.ABORTED_LINK_LOSS
+    moved = q0 + 0.01  # the arm moved meanwhile
+    bench.krc.msr["msr_jnt_pos"] = moved
+    before = np.array(bench.krc.last_command["jnt_pos"], dtype=float)
+    joints = np.array([bench.cycle()["jnt_pos"] for _ in range(50)], dtype=float)
+    assert bench.link.mode == LinkMode.HOLD and bench.link.joint_space
+    steps = np.abs(np.diff(np.vstack([before, joints]), axis=0))
+    # ramps, never jumps (each joint its speed per cycle; float32 on the wire)
+    assert np.all(steps <= bench.link.limits.max_joint_speed_rad_s * 0.001 + 1e-6)
+    assert np.allclose(joints[-1], moved, atol=1e-6)  # holds where the arm is
