@@ -18,7 +18,8 @@ from appliance.trials.skill_tasks import RolloutRequest, demonstration_dmp, run_
 from appliance.trials.trial_service import TrialService
 from appliance.trials.trial_session import make_settings, run_trial
 from appliance.trials.trial_store import TrialStore
-from drivers.fri.codec import frame_to_matrix
+from drivers.fri.codec import ControlMode, frame_to_matrix
+from drivers.fri.trajectory import point_to_point
 
 ROOT = Path(__file__).resolve().parents[2]
 TASK = "ball-in-a-cup"
@@ -65,6 +66,12 @@ def test_a_target_rollout_runs_over_fri_and_the_emulator_scores_the_ball(app):
     q_end = app.recent_samples(0.01)["msr_jnt_pos"][-1]
     assert np.allclose(q_end[[1, 3, 5]], joint_trajectory(request)[-1][[1, 3, 5]], atol=0.05)
     print(f"one target rollout on the emulator: {elapsed:.2f} s (bench/bench_emulated_target.py measures the rate)")
+    # the link holds the joints after it; the next Cartesian motion switches back to Cartesian impedance
+    assert app.client.status().control == ControlMode.POSITION
+    here = app.client.status().msr_cart_pos
+    there = here.copy()
+    there[11] += 0.01
+    assert app.execute(point_to_point(here, there, 0.5)).control == ControlMode.CART_IMP
 
 
 def test_with_target_operator_the_rollout_runs_after_the_confirmation_and_the_operator_judges_it(app):
