@@ -7,7 +7,7 @@ import enum
 class ControlResult(enum.IntEnum):
     OK = 0
     ESTOP_LATCHED = 1  # only reset() leaves STOPPED
-    NOT_COMMANDING = 2  # execute needs FRI CMD with Cartesian impedance
+    NOT_COMMANDING = 2  # execute needs FRI CMD in the link's controller (Cartesian impedance or joint position)
     BAD_TRAJECTORY = 3  # the points in the setpoint ring do not match the request
     BAD_MODE = 4  # not a mode set_mode accepts
     NO_SETPOINT_RING = 5
@@ -17,8 +17,8 @@ class ControlResult(enum.IntEnum):
 CONTROL_RESULT_TEXT = {
     ControlResult.OK: "ok",
     ControlResult.ESTOP_LATCHED: "e-stop is latched: reset() first",
-    ControlResult.NOT_COMMANDING: "the robot is not commandable yet (needs FRI CMD in Cartesian impedance): "
-    "set_mode(HOLD) and wait until status().commanding",
+    ControlResult.NOT_COMMANDING: "the robot is not commandable yet (needs FRI CMD in Cartesian impedance, or in "
+    "joint position for a joint trajectory): set_mode(HOLD) and wait until status().commanding",
     ControlResult.BAD_TRAJECTORY: "the setpoint ring does not hold the announced trajectory",
     ControlResult.BAD_MODE: "set_mode accepts MONITOR, HOLD, TEACH (EXECUTE via execute(), STOPPED via estop())",
     ControlResult.NO_SETPOINT_RING: "this link has no setpoint ring",
