@@ -2,6 +2,7 @@
 own process over real FRI/UDP and the CAN bus (socketcand), through the checked motions, scored by
 the emulator's task ball (sim/task_emulation.py)."""
 import dataclasses
+import re
 import subprocess
 import sys
 import time
@@ -117,8 +118,10 @@ def test_a_short_transfer_trial_with_target_emulator_stores_every_target_rollout
     target = [r for r in stored if r.phase.startswith("target")]
     assert target and all(r.source == "emulator" for r in target)
     assert all(r.source == "simulation" for r in stored if not r.phase.startswith("target"))
-    # each target rollout either ran (the emulator's score) or was refused before it moved, said
-    assert all("emulator_cycles" in r.info or "motion refused" in r.info.get("refused", "") for r in target)
+    # each target rollout either ran (the emulator's score) or was refused before it moved, naming the
+    # axis (the policies learnt from the scripted swing need A3 far beyond its 128 deg/s: all are refused)
+    assert all("emulator_cycles" in r.info or re.search(r"motion refused: .*joint (speed )?[AE]\d",
+                                                        r.info.get("refused", "")) for r in target)
     assert outcome.result["settings"]["target"] == "emulator"
     print(f"target rollouts {len(target)}, ran {sum('emulator_cycles' in r.info for r in target)}, "
           f"{rollouts.executed_s:.1f} s on the emulator")
@@ -153,7 +156,9 @@ def test_appliance_trial_transfer_target_emulator_from_the_command_line(tmp_path
     with TrialStore(data_dir) as store:
         (trial,) = store.trials()
         target = [r for r in store.rollouts(trial.id) if r.phase.startswith("target")]
-    assert target and all(r.source == "emulator" and "max joint speed" in r.info["refused"] for r in target)
+    # each refused naming an axis's limit (its speed, or for some policies first its range)
+    assert target and all(r.source == "emulator" and re.search(r"joint (speed )?[AE]\d", r.info["refused"])
+                          for r in target)
 
 
 def test_the_panel_service_asks_to_run_a_target_rollout_then_for_its_outcome(app, tmp_path):
