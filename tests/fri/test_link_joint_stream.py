@@ -25,7 +25,9 @@ MOVE = np.array([0.0, 0.0, 0.0, 0.3, 0.0, -0.2, 0.0])  # A3 and A5, 1 s
 
 @pytest.fixture(scope="module")
 def client():
-    config = LinkConfig(listen_port=0, limits=SafetyLimits(watchdog_timeout_s=0.05))
+    # a lockstep emulator starved by a loaded host for 0.1 s would count as a lost link (tested in
+    # tests/fri/test_link_modes.py): here a second
+    config = LinkConfig(listen_port=0, limits=SafetyLimits(watchdog_timeout_s=0.05, link_loss_timeout_s=1.0))
     with LinkProcess(config, sample_capacity=1 << 15, setpoint_capacity=1 << 12) as link:
         emu = emulator.EmulatorProcess(emulator.EmulatorConfig(remote=link.address, lockstep=True,
                                                                control_port=None)).start(timeout_s=60.0)
