@@ -155,6 +155,9 @@ class _LinkLoop:
             else:
                 result = ControlResult.BAD_MODE
             self.control_cursor += 1
+            # the status block shows the control's effect (e.g. HOLD after a reset) before the
+            # acknowledgement does: a client that reads the status once acknowledged sees it
+            self._update_status()
             self.status["control_result"] = result
             self.status["control_ack_seq"] = rec["seq"]
 

@@ -139,3 +139,47 @@ def test_the_link_process_runs_without_a_math_thread_pool(monkeypatch):
         threads = os.listdir(f"/proc/{proc.pid}/task")
         assert len(threads) == 1, f"the link process has {len(threads)} threads"
     assert "OPENBLAS_NUM_THREADS" not in os.environ  # the parent's environment is left as it was
+
+
+class _AckWatch:
+    """The link loop's status record, noting the mode it shows when each control is acknowledged."""
+
+    def __init__(self, record):
+        self.record = record
+        self.modes_at_ack = []
+
+    def __getitem__(self, key):
+        return self.record[key]
+
+    def __setitem__(self, key, value):
+        if key == "control_ack_seq":
+            self.modes_at_ack.append(LinkMode(int(self.record["mode"])))
+        self.record[key] = value
+
+
+def test_a_control_is_acknowledged_only_once_the_status_shows_its_effect():
+    # A client reads the status as soon as its control is acknowledged: after reset() the lab
+    # runner asked the mode and found STOPPED still there ("the e-stop is latched") when the
+    # link process was preempted between the acknowledgement and its status update.
+    from drivers.fri.link import FriLink
+    from drivers.fri.process import _LinkLoop
+    from drivers.fri.shm_protocol import CONTROL_DTYPE, STATUS_DTYPE, ControlOp
+    from drivers.ring import ShmRing
+
+    status, control = ShmRing(STATUS_DTYPE, 1, create=True), ShmRing(CONTROL_DTYPE, 8, create=True)
+    link = FriLink(LinkConfig(listen_port=0), stats_record=status.records[0]["stats"])
+    try:
+        loop = _LinkLoop(link, control, status)
+        loop._update_status()
+        watch = loop.status = _AckWatch(loop.status)
+        for seq, op, mode in ((1, ControlOp.SET_MODE, LinkMode.HOLD), (2, ControlOp.ESTOP, 0), (3, ControlOp.RESET, 0)):
+            rec = np.zeros((), CONTROL_DTYPE)
+            rec["seq"], rec["op"], rec["mode"] = seq, op, mode
+            control.push(rec)
+            loop._apply_controls()
+        assert watch.modes_at_ack == [LinkMode.HOLD, LinkMode.STOPPED, LinkMode.HOLD]
+        assert int(status.records[0]["control_ack_seq"]) == 3
+    finally:
+        link.close()
+        status.close()
+        control.close()
