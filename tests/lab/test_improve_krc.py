@@ -1,14 +1,14 @@
 """`appliance improve` on hardware = "krc" against `appliance emulator --black-box` in another process.
 
-Everything the appliance knows of the emulator is what a lab knows. The default run (short: two
-strokes in two processes):
+Everything the appliance knows of the emulator is what a lab knows. The default run (the
+smallest whole session, 1 IP, 2 x 2 EXP, 1 + 1 UP: 7 strokes, in two processes):
 
 1. a new session, the board's plane registered by guarded contacts (--extent nominal: four
-   touches), the first stroke's chips weighed on the emulator's MT-SICS balance, then Ctrl-C
-   between strokes (exit 130, the session kept);
+   touches), the first strokes' chips weighed on the emulator's MT-SICS balance, then Ctrl-C
+   between strokes 2 and 3 (exit 130, the session kept);
 2. a second, separate run without a balance configured: it resumes the session on its stored
-   board registration, runs the second stroke and the operator types its weight (one refused
-   entry first); Ctrl-C again (the walk-away exit, 2, is the full run's).
+   board registration and the operator types the weights of strokes 3 to 7 (one refused entry
+   first); the session ends and its report is written (exit 0).
 
 The full runs (`slow`, make soak):
 
@@ -108,36 +108,47 @@ def assert_link_or_force_stop(details: dict, text: str) -> None:
         assert f"stroke {details['stroke_number']} failed" in text
 
 
-def test_a_stroke_weighed_on_the_balance_then_a_second_run_with_typed_weights(black_box, tmp_path):
+def test_a_session_weighed_on_the_balance_then_typed_in_a_second_run_to_its_report(black_box, tmp_path):
     emu, port = black_box
     data = tmp_path / "data"
     first = improve(krc_config(tmp_path / "with-balance.toml", port, emu, scale=True), data, "--extent", "nominal")
-    text = drive(first, None, ["0.3"], interrupt_after=1)
+    text = drive(first, None, ["0.3", "0.3"], interrupt_after=2)
     assert first.returncode == 130 and "interrupted" in text, text[-3000:]
     assert "board registered: surface at z = " in text and "weighing: tip the chips into the tray" in text
     sessions, session, frame, entries, rollouts = stored(data)
     # the board's plane found by guarded contact within 2 mm of the scene's board top, level
     assert abs(frame.origin_m[2] - BOARD_TOP_Z_M) < 0.002 and frame.tilt_deg < 0.5 and len(frame.points_m) >= 4
     assert frame.method == "nominal" and len(sessions) == 1 and sessions[0]["ended_at"] is None
-    assert len(rollouts) == 1 and rollouts[0]["details"]["stroke_number"] == 1
-    assert_link_or_force_stop(rollouts[0]["details"], text)
-    assert [e.operator for e in entries] == ["scale"], entries  # off the serial line
+    assert [r["details"]["stroke_number"] for r in rollouts] == [1, 2]
+    for outcome in rollouts:
+        assert_link_or_force_stop(outcome["details"], text)
+    entries.sort(key=lambda e: e.rollout_id)
+    weighed = [e for e in entries if e.operator == "scale"]  # off the serial line
+    assert len(entries) == 2 and weighed, entries
     # chips, unless the stroke failed (the link starved by a loaded host, the force stop): then maybe none
-    least_g = 0.0 if rollouts[0]["details"]["failed"] else 0.05
-    assert least_g <= entries[0].value < 2.0, (entries, rollouts[0]["details"])
+    for entry, outcome in zip(entries, rollouts):
+        if entry.operator == "scale":
+            assert (0.0 if outcome["details"]["failed"] else 0.05) <= entry.value < 2.0, (entry, outcome)
 
     second = improve(krc_config(tmp_path / "typed.toml", port, emu, scale=False), data)
-    text = drive(second, None, ["1,5", "0.41"], interrupt_after=2)  # a decimal comma is refused and asked again
-    assert second.returncode == 130 and "interrupted" in text, text[-3000:]
+    typed = ["1,5", "0.41", "0.42", "0.43", "0.44", "0.45"]  # a decimal comma is refused and asked again
+    text = drive(second, None, list(typed))
+    out = second.stdout.read()
+    assert second.returncode == 0, text[-3000:]
     assert f"resuming session {session.session_id} (board A); using its board registration" in text
     assert "decimal comma" in text and "register:" not in text and "weighing:" not in text
     sessions, session, frame_after, entries, rollouts = stored(data)
-    assert len(sessions) == 1 and not session.finished and frame_after.to_dict() == frame.to_dict()
-    assert len(rollouts) == 2 and rollouts[1]["details"]["stroke_number"] == 2
-    assert_link_or_force_stop(rollouts[1]["details"], text)
+    assert len(sessions) == 1 and session.finished and sessions[0]["ended_at"] is not None
+    assert frame_after.to_dict() == frame.to_dict()
+    assert [r["details"]["stroke_number"] for r in rollouts] == list(range(1, TOTAL + 1))
+    for outcome in rollouts[2:]:
+        assert_link_or_force_stop(outcome["details"], text)
     entries.sort(key=lambda e: e.rollout_id)
-    assert [e.operator for e in entries][0] == "scale" and entries[1].operator != "scale"
-    assert entries[1].value == 0.41
+    assert [e.value for e in entries[2:]] == [float(v) for v in typed[1:]]
+    assert all(e.operator != "scale" for e in entries[2:])
+    report = json.loads(Path(out.strip().splitlines()[-1]).read_text())
+    assert report["finished"] and set(report["samples_g"]) == {"IP", "EXP1", "UP1", "EXP2", "UP2"}
+    assert sum(len(v) for v in report["samples_g"].values()) == TOTAL
 
 
 @pytest.mark.slow
