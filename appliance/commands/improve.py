@@ -176,6 +176,7 @@ def _register(app, args: argparse.Namespace, board):
         app.wait_connected()
         for corner in ("near-left", "far-right"):
             while True:
+                _back_to_teach(app)
                 _wait_for_enter(f"guide the plane's tcp mark (the iron, on the sole) over the board's {corner} corner, "
                                 "hold it still there and press Enter",
                                 "no confirmation on stdin: the corners were not taught; run the command again")
@@ -194,6 +195,21 @@ def _register(app, args: argparse.Namespace, board):
     return app.register_board(board.name, lambda fraction, message: print(f"register: {message}", file=sys.stderr,
                                                                           flush=True),
                               extent=args.extent, edge_search_m=args.edge_search / 1000.0)
+
+
+def _back_to_teach(app) -> None:
+    """Teach mode again after the link left it on its own (a lost link or implausible
+    measurements make the arm hold), once the operator confirms."""
+    from drivers.types import LinkMode
+
+    if app.client.status().mode == LinkMode.TEACH:
+        return
+    _wait_for_enter("register: the arm left teach mode and holds where it is (the link to the robot was lost or "
+                    "its measurements were implausible, e.g. the arm pulled faster than it can move): guide it "
+                    "gently; press Enter to go back to teach mode",
+                    "no confirmation on stdin: the corners were not taught; run the command again")
+    app.set_mode("teach")
+    app.wait_connected()
 
 
 def _scale_or_prompt(request: PendingStroke, outcome: StrokeOutcome | None, refusal: str | None):

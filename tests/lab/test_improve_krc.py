@@ -85,6 +85,9 @@ def drive(process: subprocess.Popen, hand: OperatorHand | None, typed: list[str]
                 hand.guide_to((cx, cy, BOARD_TOP_Z_M + 0.005))
                 process.stdin.write("\n")
                 process.stdin.flush()
+        if "press Enter to go back to teach mode" in line:  # the link held the arm: teach again
+            process.stdin.write("\n")
+            process.stdin.flush()
         if "let go of the plane" in line:
             hand.release()
         if "chips weight in g?" in line:

@@ -98,15 +98,24 @@ class OperatorHand:
     def tcp_m(self) -> np.ndarray:
         return np.asarray(self.control.call("hand_state")["tcp_pose"], dtype=float).reshape(4, 4)[:3, 3]
 
-    def guide_to(self, position_m, timeout_s: float = 120.0, tolerance_m: float = 0.001) -> np.ndarray:
-        """Pull the plane's tcp to ``position_m`` (base, m), holding the orientation it has; returns
-        where it came to rest (still holding it there). ``timeout_s`` is wall-clock time: the
-        lockstep emulator runs at the appliance's pace, a fraction of real time on a loaded machine."""
+    def guide_to(self, position_m, timeout_s: float = 120.0, tolerance_m: float = 0.001,
+                 speed_m_s: float = 0.15) -> np.ndarray:
+        """Lead the plane's tcp to ``position_m`` (base, m) at a person's pace (a minimum-jerk move
+        of about ``speed_m_s``), holding the orientation it has; returns where it came to rest
+        (the hand still holding it there). A hand that pulled the whole way at once would drag the
+        arm faster than it can move, and the link rightly drops such measurements as implausible.
+        ``timeout_s`` is wall-clock time: the lockstep emulator runs at the link's pace, a fraction
+        of real time on a loaded machine."""
         import time
 
         pose = np.asarray(self.control.call("hand_state")["tcp_pose"], dtype=float).reshape(4, 4)
-        self.control.call("hand_set", position_m=[float(v) for v in position_m], stiffness_n_m=[400.0] * 3,
-                          damping_n_s_m=[60.0] * 3, orientation=pose[:3, :3].tolist())
+        offset = np.asarray(position_m, dtype=float) - pose[:3, 3]
+        duration_s = max(1.0, float(np.linalg.norm(offset)) / speed_m_s)
+        self.control.call("hand_programme", orientation=pose[:3, :3].tolist(), phases=[
+            {"name": "lead", "kind": "move", "duration_s": duration_s, "start": "tcp",
+             "offset_m": [float(v) for v in offset], "stiffness_n_m": [400.0] * 3},
+            # then held still over the spot, firmer (the arm's joint friction leaves ~1 mm at 400 N/m)
+            {"name": "hold", "kind": "hold", "duration_s": 3600.0, "stiffness_n_m": [1500.0] * 3}])
         deadline = time.monotonic() + timeout_s
         last = self.tcp_m()
         while time.monotonic() < deadline:
