@@ -160,7 +160,13 @@ def _run_on_lab_robot(app, args: argparse.Namespace, settings: SessionSettings, 
     runner = LabStrokeRunner(app, frame, board.name, scale=scale, say=say,
                              confirm_reset=(lambda message: True) if args.yes else _confirm_reset)
     weights = _scale_or_prompt if scale is not None else source
-    return run_session(session, runner, weights, progress=_show_progress)
+    report = run_session(session, runner, weights, progress=_show_progress)
+    try:
+        runner.park_over_board()
+        print("session done: the plane is parked over the board's middle", file=sys.stderr, flush=True)
+    except UserError as exc:  # the report is written; the operator parks the plane by hand
+        print(f"session done; the plane could not be parked over the board: {exc}", file=sys.stderr, flush=True)
+    return report
 
 
 def _register(app, args: argparse.Namespace, board):

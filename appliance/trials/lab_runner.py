@@ -197,6 +197,15 @@ class LabStrokeRunner(StrokeRunner):
         return None
 
     # --- moves ------------------------------------------------------------------------
+    def park_over_board(self, height_m: float = 0.03) -> None:
+        """Over the board's middle, ``height_m`` above its top face, the plane's orientation kept:
+        where a session ends, and where the next registration by guarded contact starts."""
+        self._ensure_holding()
+        over = self.motion.measured_pose()
+        middle = self.board.origin_m + 0.5 * self.board.length_m * self.board.along_axis
+        over[:3, 3] = middle + height_m * self.board.up_axis
+        self._move_above(over)
+
     def _ensure_holding(self) -> None:
         status = self.app.client.status()
         if status.mode == LinkMode.STOPPED:

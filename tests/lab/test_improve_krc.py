@@ -140,6 +140,7 @@ def test_a_session_weighed_on_the_balance_then_typed_in_a_second_run_to_its_repo
     assert second.returncode == 0, text[-3000:]
     assert f"resuming session {session.session_id} (board A); using its board registration" in text
     assert "decimal comma" in text and "register:" not in text and "weighing:" not in text
+    assert "session done: the plane is parked over the board's middle" in text
     sessions, session, frame_after, entries, rollouts = stored(data)
     assert len(sessions) == 1 and session.finished and sessions[0]["ended_at"] is not None
     assert frame_after.to_dict() == frame.to_dict()
