@@ -90,6 +90,7 @@ class LabStrokeRunner(StrokeRunner):
         self.task = task
         self.motion = CheckedMotion(app, speed_m_s=move_speed_m_s, min_move_s=0.25)
         self.strokes_done = 0
+        self._sole_down: np.ndarray | None = None  # the plane's orientation at a stroke's start (the demonstration's)
 
     # --- where things are on the board -------------------------------------------------
     def board_coordinates(self, position_m: np.ndarray) -> np.ndarray:
@@ -123,6 +124,7 @@ class LabStrokeRunner(StrokeRunner):
         self._ensure_holding()
         up = self.board.up_axis
         first = frame_to_matrix(points["cart_pos"][0])
+        self._sole_down = first[:3, :3].copy()
         height = self.board_coordinates(first[:3, 3])[0, 2]
         above = first.copy()
         above[:3, 3] += (self.approach_height_m - height) * up
@@ -198,10 +200,13 @@ class LabStrokeRunner(StrokeRunner):
 
     # --- moves ------------------------------------------------------------------------
     def park_over_board(self, height_m: float = 0.03) -> None:
-        """Over the board's middle, ``height_m`` above its top face, the plane's orientation kept:
-        where a session ends, and where the next registration by guarded contact starts."""
+        """Over the board's middle, ``height_m`` above its top face, sole down as at a stroke's start
+        (a stroke may end with the plane tilted): where a session ends, and where the next
+        registration by guarded contact starts."""
         self._ensure_holding()
         over = self.motion.measured_pose()
+        if self._sole_down is not None:
+            over[:3, :3] = self._sole_down
         middle = self.board.origin_m + 0.5 * self.board.length_m * self.board.along_axis
         over[:3, 3] = middle + height_m * self.board.up_axis
         self._move_above(over)
