@@ -38,7 +38,7 @@ import numpy as np
 from appliance import motion
 from appliance.api import BoardFrame
 from appliance.errors import UserError
-from appliance.motion import CheckedMotion, MotionError
+from appliance.motion import LINK_ABORTS, CheckedMotion, MotionAborted, MotionError
 from appliance.trials.board_registration import contact_force_along
 from appliance.trials.emulator_runner import (STROKE_STIFFNESS, rollout_from_samples, slowed_to_limit,
                                               stroke_points)
@@ -130,15 +130,7 @@ class LabStrokeRunner(StrokeRunner):
         above[:3, 3] += (self.approach_height_m - height) * up
         self._move_above(above)
         self.motion.settle()  # a sole landing while the arm still drifts along the grain starts a cut at rest
-        try:
-            contact = self.motion.guarded_move(-up, self.approach_height_m + 0.015, self.descent_speed_m_s,
-                                               self.contact_threshold_n,
-                                               lambda samples: contact_force_along(self.app, samples, up),
-                                               f"the descent onto the board for stroke {index + 1}")
-        except MotionError as exc:
-            self._lift_and_return(above)
-            raise LabRunnerError(f"{exc}: is the board still clamped where it was registered? Register it "
-                                 "again if it moved") from None
+        contact = self._descend(above, index)
         shift = float((contact.pose[:3, 3] - first[:3, 3]) @ up)
         seated = points.copy()
         frames = seated["cart_pos"].reshape(-1, 3, 4)
@@ -199,6 +191,29 @@ class LabStrokeRunner(StrokeRunner):
         return None
 
     # --- moves ------------------------------------------------------------------------
+    def _descend(self, above: np.ndarray, index: int):
+        """The guarded descent from ``above`` onto the board; once more after a moment's link loss
+        (the arm held and is taken back above the start first), which no contact explains."""
+        up = self.board.up_axis
+        what = f"the descent onto the board for stroke {index + 1}"
+        for attempt in range(2):
+            try:
+                return self.motion.guarded_move(-up, self.approach_height_m + 0.015, self.descent_speed_m_s,
+                                                self.contact_threshold_n,
+                                                lambda samples: contact_force_along(self.app, samples, up), what)
+            except MotionAborted as exc:
+                if exc.state not in LINK_ABORTS or attempt == 1:
+                    self._lift_and_return(above)
+                    raise LabRunnerError(f"{exc}: is the board still clamped where it was registered? Register "
+                                         "it again if it moved") from None
+                self.say(f"{exc}: the link to the robot was lost for a moment; the arm held: descending again")
+                self._lift_and_return(above)
+                self.motion.settle()
+            except MotionError as exc:
+                self._lift_and_return(above)
+                raise LabRunnerError(f"{exc}: is the board still clamped where it was registered? Register it "
+                                     "again if it moved") from None
+
     def park_over_board(self, height_m: float = 0.03) -> None:
         """Over the board's middle, ``height_m`` above its top face, sole down as at a stroke's start
         (a stroke may end with the plane tilted): where a session ends, and where the next
