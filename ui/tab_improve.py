@@ -146,6 +146,10 @@ def build_improve_tab(ctx: ClientContext, tab) -> None:
             gui.add_markdown("Improvement sessions are not available in this appliance yet.")
         return
     dialog: dict = {"modal": None, "stroke": None}
+    # One thread at a time builds or closes this client's chip dialog: the hub's notifications
+    # (the session's thread) and the browser's clicks both do, and a dialog closed by one while
+    # the other filled it failed with viser's KeyError of the removed container.
+    dialog_lock = threading.RLock()
     registering = bool(getattr(api, "needs_board_registration", False))
 
     def session():
@@ -237,6 +241,10 @@ def build_improve_tab(ctx: ClientContext, tab) -> None:
         ctx.control_changed()
 
     def on_hub(what: str) -> None:
+        with dialog_lock:
+            update_from_hub(what)
+
+    def update_from_hub(what: str) -> None:
         if what == "stroke":
             show_stroke()
             return
@@ -318,12 +326,17 @@ def build_improve_tab(ctx: ClientContext, tab) -> None:
 
     # --- the chip dialog -----------------------------------------------------------
     def close_dialog() -> None:
-        modal, dialog["modal"], dialog["stroke"] = dialog["modal"], None, None
-        if modal is not None:
-            modal.close()
+        with dialog_lock:
+            modal, dialog["modal"], dialog["stroke"] = dialog["modal"], None, None
+            if modal is not None:
+                modal.close()
 
     def ask_weight(request: StrokeRequest, correcting: ChipEntry | None = None) -> None:
         """The chips weight dialog of ``request``'s stroke; ``correcting``: re-enter (undo) that entry."""
+        with dialog_lock:
+            build_weight_dialog(request, correcting)
+
+    def build_weight_dialog(request: StrokeRequest, correcting: ChipEntry | None) -> None:
         close_dialog()
         s = session()
         editable = ctx.has_control
