@@ -7,6 +7,7 @@ import pytest
 from drivers.fri import codec
 from drivers.fri.codec import FLAGS_FOR_CONTROL, ControlMode, CmdFlags, FriQuality, FriState, KrlStrategy
 from drivers.fri.link import IMPLAUSIBLE_RUN, ControlResult
+from drivers.fri.safety import SafetyLimits
 from drivers.fri.stats import Counter
 from drivers.types import LinkMode
 from tests.support.fri_fake_krc import HOME_FRAME
@@ -261,9 +262,12 @@ def test_sequence_gaps_are_counted_and_late_or_far_ones_dropped(bench):
     assert stats.get(Counter.CYCLES) == 2
 
 
-def test_a_repeat_of_the_answered_measurement_is_ignored_not_a_fault(bench):
+def test_a_repeat_of_the_answered_measurement_is_ignored_not_a_fault(make_bench):
     """A lockstep emulator's probe (or a duplicated datagram) repeats the last measurement: it is
-    counted, never answered twice, and no run of them makes the link hold as implausible ones do."""
+    counted, never answered twice, and no run of them makes the link hold as implausible ones do.
+    (A loaded host may pause this test longer than the default 0.1 s link-loss timeout, and after
+    a declared loss the next measurement, whatever its counter, starts afresh.)"""
+    bench = make_bench(limits=SafetyLimits(link_loss_timeout_s=5.0))
     bench.cycle()
     for _ in range(2 * IMPLAUSIBLE_RUN):
         bench.krc.seq = (bench.krc.seq - 1) & 0xFFFF  # the one just answered
