@@ -83,6 +83,17 @@ class ToolConfig:
 
 
 @dataclass
+class CalibrationConfig:
+    """The guided tool-load calibration the panel (and `appliance calibrate` by default) runs
+    (appliance/calibration_procedure.py CalibrationSettings): orientations on a cone of ``tilt_deg``
+    around the start, ``samples`` F/T samples averaged at rest in each, after a lift of ``lift_m``."""
+    poses: int = 6
+    tilt_deg: float = 40.0
+    samples: int = 300
+    lift_m: float = 0.15
+
+
+@dataclass
 class PanelConfig:
     host: str = "127.0.0.1"
     port: int = 8080
@@ -108,6 +119,7 @@ class Config:
     scale: ScaleConfig = field(default_factory=ScaleConfig)
     tool: ToolConfig = field(default_factory=ToolConfig)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
 
     def validate(self) -> "Config":
         _one_of("robot.hardware", self.robot.hardware, ("emulator", "krc"))
@@ -138,10 +150,23 @@ class Config:
         if not 0 <= self.sensor.base_id <= 0x7F:
             raise ConfigError(f"sensor.base_id must be 0..0x7F, got {self.sensor.base_id:#x}")
         self._validate_scale()
+        self._validate_calibration()
         tool = self.tool
         if not all(0.0 < v <= 0.5 for v in (tool.sole_ahead_m, tool.sole_behind_m, tool.sole_half_width_m)):
             raise ConfigError("tool.sole_ahead_m, sole_behind_m and sole_half_width_m must be 0..0.5 m")
         return self
+
+    def calibration_settings(self):
+        """The calibration procedure's settings from [calibration] (speeds and limits its defaults)."""
+        from appliance.calibration_procedure import CalibrationSettings
+
+        c = self.calibration
+        return CalibrationSettings(poses=c.poses, tilt_deg=c.tilt_deg, samples=c.samples, lift_m=c.lift_m)
+
+    def _validate_calibration(self) -> None:
+        problems = self.calibration_settings().problems()
+        if problems:
+            raise ConfigError("[calibration] " + "; ".join(problems))
 
     def _validate_scale(self) -> None:
         from drivers.scale import ScaleSettings

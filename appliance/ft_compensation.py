@@ -59,13 +59,14 @@ class FtCompensation:
         return GravityCompensator(load, self.calibration.frames)
 
     def calibrate(self, progress: Progress | None = None) -> dict:
-        """The guided tool-load calibration (appliance/calibration_procedure.py) with default settings."""
+        """The guided tool-load calibration (appliance/calibration_procedure.py) with the [calibration] settings."""
         from appliance.calibration_procedure import run_calibration
 
         self._require_running()
         report = (lambda event: progress(event.fraction, event.message)) if progress else None
         try:
-            summary = run_calibration(self, self._wrist, self.data_dir, progress=report).summary()
+            summary = run_calibration(self, self._wrist, self.data_dir, self.config.calibration_settings(),
+                                      progress=report).summary()
         except UserError as exc:
             self.event_log.add("calibration", f"calibration failed: {exc}", "error")
             raise

@@ -45,13 +45,12 @@ def preview_action(app, action: str, **params) -> MotionPreview:
 
 
 def _calibration_preview(app) -> MotionPreview:
-    from appliance.calibration_procedure import CalibrationSettings
     from appliance.motion import rotation_angle_deg
     from calibration.errors import CalibrationError
     from calibration.poses import plan_orientations
     from drivers.fri.codec import frame_to_matrix
 
-    s = CalibrationSettings()  # what Appliance.calibrate runs
+    s = app.config.calibration_settings()  # what Appliance.calibrate runs
     T_start = frame_to_matrix(app.client.status().msr_cart_pos)
     R_msr_sensor = app._wrist.T_flange_sensor[:3, :3]
     R_start_sensor = T_start[:3, :3] @ R_msr_sensor

@@ -220,8 +220,11 @@ def build_demos_tab(ctx: ClientContext, tab, view: LiveView) -> None:
         recording.content = "scripted demonstrator running"
 
         def report(fraction: float, phase: str) -> None:
-            progress.value = 100.0 * fraction
-            recording.content = f"scripted demonstrator: {phase} ({100.0 * fraction:.0f} %)"
+            # called at every look at the hand (100 per second): send only what the operator sees change
+            text = f"scripted demonstrator: {phase} ({100.0 * fraction:.0f} %)"
+            if text != recording.content:
+                progress.value = round(100.0 * fraction)
+                recording.content = text
 
         try:
             info = api.run_scripted_demonstrator(board.value, report, name=name.value.strip())

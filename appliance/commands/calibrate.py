@@ -16,6 +16,7 @@ sensor in DIR/calibration/ (there is no configuration setting for it yet).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 
 import numpy as np
@@ -46,17 +47,20 @@ def add_parser(subparsers) -> None:
                     "average the F/T sensor at each, fit mass / centre of mass / biases and save the result "
                     "unless its residuals are too large.",
     )
-    p.add_argument("--poses", type=int, default=_DEFAULTS.poses, metavar="N",
-                   help=f"orientations around the cone besides the start one (default {_DEFAULTS.poses})")
-    p.add_argument("--tilt-deg", type=float, default=_DEFAULTS.tilt_deg, metavar="D",
-                   help=f"cone tilt from the start orientation; axes: the largest tilt allowed (default {_DEFAULTS.tilt_deg:g})")
-    p.add_argument("--samples", type=int, default=_DEFAULTS.samples, metavar="N",
-                   help=f"F/T samples averaged per orientation (default {_DEFAULTS.samples})")
+    p.add_argument("--poses", type=int, default=None, metavar="N",
+                   help=f"orientations around the cone besides the start one (default: [calibration] poses, "
+                        f"{_DEFAULTS.poses})")
+    p.add_argument("--tilt-deg", type=float, default=None, metavar="D",
+                   help=f"cone tilt from the start orientation; axes: the largest tilt allowed (default: "
+                        f"[calibration] tilt_deg, {_DEFAULTS.tilt_deg:g})")
+    p.add_argument("--samples", type=int, default=None, metavar="N",
+                   help=f"F/T samples averaged per orientation (default: [calibration] samples, {_DEFAULTS.samples})")
     p.add_argument("--pattern", choices=PATTERNS, default=_DEFAULTS.pattern,
                    help="cone: tilt evenly around the start; axes: gravity along the sensor's +-x, +-y, +-z "
                         "where within --tilt-deg")
-    p.add_argument("--lift-m", type=float, default=_DEFAULTS.lift_m, metavar="M",
-                   help=f"first lift the tool this far (base +z, m) clear of the table (default {_DEFAULTS.lift_m:g})")
+    p.add_argument("--lift-m", type=float, default=None, metavar="M",
+                   help=f"first lift the tool this far (base +z, m) clear of the table (default: [calibration] "
+                        f"lift_m, {_DEFAULTS.lift_m:g})")
 
 
 def _print_progress(event: Progress) -> None:
@@ -88,8 +92,9 @@ def _print_fit(load: ToolLoad) -> None:
 
 def run(args: argparse.Namespace) -> int:
     config = args.app_config
-    settings = CalibrationSettings(poses=args.poses, tilt_deg=args.tilt_deg, samples=args.samples,
-                                   pattern=args.pattern, lift_m=args.lift_m)
+    given = {"poses": args.poses, "tilt_deg": args.tilt_deg, "samples": args.samples, "lift_m": args.lift_m}
+    settings = dataclasses.replace(config.calibration_settings(), pattern=args.pattern,
+                                   **{key: value for key, value in given.items() if value is not None})
     problems = settings.problems()
     if problems:
         raise UserError("; ".join(problems))

@@ -24,6 +24,13 @@ def test_a_file_overrides_a_subset(tmp_path):
     assert config.robot.listen_port == 49938
 
 
+def test_the_calibration_section_sets_the_procedure_the_panel_runs(tmp_path):
+    path = tmp_path / "appliance.toml"
+    path.write_text("[calibration]\nposes = 3\nlift_m = 0.05\n")
+    settings = load_config(path).calibration_settings()
+    assert (settings.poses, settings.lift_m, settings.tilt_deg, settings.samples) == (3, 0.05, 40.0, 300)
+
+
 @pytest.mark.parametrize(
     "text,message",
     [
@@ -51,6 +58,9 @@ def test_a_file_overrides_a_subset(tmp_path):
         ("[robot]\nkrc_port = 70000\n", "krc_port must be a port"),
         ("[robot]\nkrc_host = 'no-such-host.invalid'\n", "robot.krc_host: cannot resolve"),
         ("robot = [", "not valid TOML"),
+        ("[calibration]\nposes = 2\n", "\\[calibration\\] poses must be at least 3"),
+        ("[calibration]\nlift_m = 0.8\n", "\\[calibration\\] lift must be 0..0.5 m"),
+        ("[calibration]\nsamples = 20.5\n", "\\[calibration\\] samples must be a whole number"),
     ],
 )
 def test_bad_files_are_refused_naming_the_key(tmp_path, text, message):

@@ -18,8 +18,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-# make soak: about 8 minutes of browser work, which would take the default run (2 workers) to 14
-pytestmark = pytest.mark.slow
+# minutes of browser work: run first on the two workers of make test (tests/conftest.py)
+pytestmark = pytest.mark.early
 
 from tests.support.browser import (
     button,
@@ -75,13 +75,21 @@ PAGE_LOAD_MS = 600_000
 LOW_DPR = "?fixedDpr=0.5"
 
 
+# The guided calibration with its fewest orientations (the start and three on the cone) and a
+# 5 cm lift: still a fit that passes the quality limits and is saved, in half the robot time.
+CALIBRATION = {"poses": 3, "lift_m": 0.05}
+
+
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory, browser_context_factory):
     """The module's appliance, panel and pages. The panel is up, and the controlling browser
     connected to it, BEFORE the appliance starts: the first test checks that client's live plots
     once samples come."""
     data_dir = tmp_path_factory.mktemp("appliance")
-    app = Appliance(appliance_config(), data_dir, lockstep=True)
+    config = appliance_config()
+    for key, value in CALIBRATION.items():
+        setattr(config.calibration, key, value)
+    app = Appliance(config.validate(), data_dir, lockstep=True)
     # 15 Hz scene updates (the panel's default is 30): less for the software-rendered 3D views of
     # several browsers on a shared 2-core machine to draw.
     panel = Panel(app, port=0, data_dir=data_dir, print_fn=lambda *_a: None, scene_hz=15.0).start()
@@ -96,6 +104,23 @@ def rig(tmp_path_factory, browser_context_factory):
             page.close()
         panel.stop()
         app.stop()
+
+
+@pytest.fixture(autouse=True)
+def screenshots_of_a_failure(request):
+    """Every open page's screen when a test failed (test-artifacts/ui/jobs_FAILED_<test>_<page>.png)."""
+    failed_before = request.session.testsfailed
+    yield
+    rig = request.node.funcargs.get("rig")
+    if rig is None or request.session.testsfailed == failed_before:
+        return
+    for role in ("owner", "watcher"):
+        page = rig.get(role)
+        if page is not None and not page.is_closed():
+            try:
+                page.screenshot(path=str(ARTIFACTS / f"jobs_FAILED_{request.node.name}_{role}.png"), timeout=60_000)
+            except Exception:  # noqa: BLE001 - a screenshot must not hide the failure itself
+                pass
 
 
 @pytest.fixture
@@ -257,9 +282,6 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm(rig, app):
         app.set_mode("hold")
 
 
-# FAILS at the time of writing (the "still arm" episode is not found by name after Stop recording;
-# unresolved): in make soak until fixed, so that the default suite stays green. Deletion is tested here.
-@pytest.mark.slow
 def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_left_out_of_defaults_and_deleted(rig, app):
     page = owner_page(rig)
     try:
@@ -481,7 +503,7 @@ def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_tab
     press(page, "Guided calibration")
     wait_text(page, "tilt the tool through", 120_000)
     preview = page.locator(".mantine-Modal-body").filter(has_text="trajectory length").first.inner_text()
-    assert "not known" not in preview and "0.300 m" in preview, preview
+    assert "not known" not in preview and f"{2 * CALIBRATION['lift_m']:.3f} m" in preview, preview  # up and down
     confirm_motion(page)
     wait_text(page, "calibrating (", 120_000)
     wait_text(page, "Calibration result", 120_000)
