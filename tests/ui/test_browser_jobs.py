@@ -236,9 +236,8 @@ def test_scripted_demonstration_is_recorded_under_its_name_replayed_as_a_replay(
 HAND_OFFSET_M = (0.0, -0.6, 0.2)
 
 
-# Every mouse event on the 3D view waits for the software renderer's frames, and the moving arm
-# keeps it drawing: minutes on a loaded 2-core machine. Deleting is in the default suite below.
-@pytest.mark.slow
+# Every mouse event on the 3D view waits for the software renderer's frames (drawn at half
+# resolution, LOW_DPR): three mouse moves, about 20 s in all beside another worker.
 def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm(rig, app):
     page = owner_page(rig)
     panel = rig["panel"]
@@ -511,6 +510,7 @@ def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_tab
     assert "None" not in table and "condition number" in table
     mass = table.split("tool mass (kg)")[1].split()[0]
     assert len(mass.replace(".", "").lstrip("0")) <= 3, mass  # 3 significant digits
+    assert table.split("orientations")[1].split()[0] == str(CALIBRATION["poses"] + 1)  # [calibration]: the start and 3
     files = list((rig["data_dir"] / "calibration").glob("*.json"))
     assert len(files) == 1 and files[0].name in table
     shot(page, "calibration")
