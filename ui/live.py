@@ -320,8 +320,10 @@ class LiveUpdater:
             return
         try:
             view.update_status(self.api.link_status(), self.api.estop_info())
-            self._poll_events()
+            new = self._poll_events()
             self._show_events(view)
+            if new:
+                self.on_events(new)
         except Exception:  # noqa: BLE001 - the next periodic update retries
             log.exception("status refresh failed")
 
@@ -344,6 +346,8 @@ class LiveUpdater:
             self._stop.wait(delay)
 
     def _poll_events(self) -> list[Event]:
+        """The events new since the last poll (each returned to one caller only: whoever polls
+        passes them to ``on_events``, or the lists of every browser miss a change of the store)."""
         with self._lock:
             last = self.events[-1].seq if self.events else 0
             new = self.api.events(last)

@@ -15,7 +15,7 @@ from ui.access import AccessError, TokenGate, is_loopback, load_or_create_token,
 from ui.control import ControlArbiter
 from appliance.api import supports_improvement
 from ui.format import cell, explain, sig, table_html
-from ui.live import RollingWindow, events_html, status_html
+from ui.live import LiveUpdater, RollingWindow, events_html, status_html
 from ui.preview import preview_html
 from ui.tab_datasets import archive_bytes
 from ui.tab_demos import HAND_MAX_N, HAND_N_PER_M, episode_curves, hand_force
@@ -267,6 +267,30 @@ def test_panel_binds_loopback_on_a_free_port_prints_its_url_and_serves_the_clien
         assert supports_improvement(api) and not supports_improvement(object())
     finally:
         api.close()
+
+
+class _StatusView:
+    """What LiveUpdater needs of a LiveView."""
+
+    def update_status(self, status, estop=None):
+        self.status = status
+
+    def update_events(self, events):
+        self.events = list(events)
+
+
+def test_events_polled_by_an_action_s_status_refresh_still_reach_every_browser(fake_api):
+    """An action's own status refresh (ClientContext.after_action) may poll the events before the
+    periodic update does: whoever polls them hands them on, once (the lists follow the store)."""
+    updater = LiveUpdater(fake_api)  # not started: the test makes the polls
+    delivered = []
+    updater.on_events = lambda new: delivered.extend(e.message for e in new)
+    fake_api.log_event("recording", "saved episode 7 (0.7 s)")
+    updater.refresh_status(_StatusView())
+    assert delivered == ["saved episode 7 (0.7 s)"]
+    updater._tick()
+    updater._tick()
+    assert delivered == ["saved episode 7 (0.7 s)"]  # not twice
 
 
 def test_live_updater_reaches_30_hz(panel_factory):
