@@ -111,7 +111,7 @@ def screenshots_of_a_failure(request):
     """Every open page's screen when a test failed (test-artifacts/ui/jobs_FAILED_<test>_<page>.png)."""
     failed_before = request.session.testsfailed
     yield
-    rig = request.node.funcargs.get("rig")
+    rig = (getattr(request.node, "funcargs", None) or {}).get("rig")
     if rig is None or request.session.testsfailed == failed_before:
         return
     for role in ("owner", "watcher"):
@@ -310,7 +310,11 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_left_out_of_de
         confirm_motion(page)
         # STOP at its first progress line: the whole demonstration lasts seconds in lockstep, and a
         # click waits for the browser (a later phase may be over before the click lands).
-        wait_text(page, "scripted demonstrator:", 120_000)
+        wait_text(page, re.compile("scripted demonstrator:|the scripted demonstration failed"), 120_000)
+        # A host that starves the lockstep emulator for a second loses the link: the arm holds and
+        # the demonstration fails before its first progress line (said plainly, not waited out).
+        line = page.get_by_text(re.compile("scripted demonstrator:|the scripted demonstration failed")).first.inner_text()
+        assert "failed" not in line, f"the demonstration failed before it could be stopped: {line}"
         press(page, "STOP")
         wait_text(page, "the scripted demonstration failed", 120_000)
         failed = next(e for e in app.episodes("demonstration") if e.name == "interrupted")
