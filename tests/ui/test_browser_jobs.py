@@ -313,7 +313,7 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_left_out_of_de
         wait_text(page, re.compile("scripted demonstrator:|the scripted demonstration failed"), 120_000)
         # A host that starves the lockstep emulator for a second loses the link: the arm holds and
         # the demonstration fails before its first progress line (said plainly, not waited out).
-        line = page.get_by_text(re.compile("scripted demonstrator:|the scripted demonstration failed")).first.inner_text()
+        line = page.get_by_text(re.compile("scripted demonstrator:|the scripted demonstration failed")).filter(visible=True).first.inner_text()
         assert "failed" not in line, f"the demonstration failed before it could be stopped: {line}"
         press(page, "STOP")
         wait_text(page, "the scripted demonstration failed", 120_000)
