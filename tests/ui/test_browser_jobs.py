@@ -464,9 +464,11 @@ def test_export_in_each_format_downloads_a_dataset_that_loads(rig, app, tmp_path
     # the session's strokes are listed too (the checklist followed the store): choose the demonstration only
     rollouts = page.locator("label").filter(has_text=" · rollout").all_inner_texts()
     assert len(rollouts) == 3, rollouts
-    for label in rollouts:
-        click(page.get_by_text(label, exact=True))
-        assert wait_until(lambda label=label: not checkbox(page, label).is_checked(), 60.0), label
+    listed = [text for text in page.locator("label").all_inner_texts() if re.match(r"\d+: ", text)]
+    for label in listed:  # the rollouts and the hand-dragged demonstration ticked; the flagged ones not
+        if label != mine and checkbox(page, label).is_checked():
+            click(page.get_by_text(label, exact=True))
+            assert wait_until(lambda label=label: not checkbox(page, label).is_checked(), 60.0), label
     assert checkbox(page, mine).is_checked()
     frames = {}
     for fmt in ("lerobot", "hdf5", "csv"):
