@@ -337,3 +337,6 @@ class ClientSession:
         self.ctx.set_stopped(True)
         for handle in (self._take, self._request, self._release, self.view.stop):
             handle.disabled = True
+        # Out of Viser's send window now: the server closes STOP_NOTICE_S later, and a loaded host's
+        # windowed send may come after that (the banner was lost at load 20, the buttons greyed).
+        self.client.flush()
