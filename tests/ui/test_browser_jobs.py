@@ -467,7 +467,8 @@ def test_export_in_each_format_downloads_a_dataset_that_loads(rig, app, tmp_path
     listed = [text for text in page.locator("label").all_inner_texts() if re.match(r"\d+: ", text)]
     for label in listed:  # the rollouts and the hand-dragged demonstration ticked; the flagged ones not
         if label != mine and checkbox(page, label).is_checked():
-            click(page.get_by_text(label, exact=True))
+            # the checklist's label (the dropdowns of other tabs list the same text as options)
+            click(page.locator("label").filter(has_text=re.compile(f"^{re.escape(label)}$")).first)
             assert wait_until(lambda label=label: not checkbox(page, label).is_checked(), 60.0), label
     assert checkbox(page, mine).is_checked()
     frames = {}
