@@ -528,9 +528,10 @@ def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_tab
 
 def test_login_with_token_and_refusal_without(rig, app, tmp_path):
     panel = Panel(app, port=0, data_dir=tmp_path, require_token=True, print_fn=lambda *_a: None).start()
-    page = watcher_page(rig)  # the watcher goes to the token-guarded panel and back (no third page)
+    # A page of its own, closed after: one page load (sending the watcher there and back again was
+    # two, and the reload's first draw held up the other page for tens of seconds).
+    page = open_panel(rig["context"], panel.url + LOW_DPR, PAGE_LOAD_MS)
     try:
-        page.goto(panel.url, timeout=PAGE_LOAD_MS)
         wait_for_button(page, "Sign in", PAGE_LOAD_MS)
         assert button(page, "STOP").count() == 0
         sign_in(page, "not-the-token")
@@ -539,7 +540,7 @@ def test_login_with_token_and_refusal_without(rig, app, tmp_path):
         sign_in(page, (tmp_path / TOKEN_FILE).read_text().strip())
         wait_for_button(page, "STOP", PAGE_LOAD_MS)
     finally:
-        page.goto(rig["panel"].url + LOW_DPR, timeout=PAGE_LOAD_MS)
+        page.close()
         panel.stop()
 
 
