@@ -18,8 +18,12 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-# minutes of browser work: run first on the two workers of make test (tests/conftest.py)
-pytestmark = pytest.mark.early
+# Minutes of browser work: run first on the two workers of make test (early, tests/conftest.py).
+# Still in make soak (slow) until the open failure is fixed: in 3 of 3 runs at load 5-20 the link
+# was lost for ~1 s again and again from the second scripted demonstration on (the interrupted one,
+# test 4; "implausible" measurements 3 -> 112), so that demonstration and then stroke 1 aborted.
+# The same two demonstrations through the appliance API alone do not lose the link.
+pytestmark = [pytest.mark.early, pytest.mark.slow]
 
 from tests.support.browser import (
     button,
