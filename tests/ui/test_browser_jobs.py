@@ -18,8 +18,12 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-# make soak: about 8 minutes of browser work, which would take the default run (2 workers) to 14
-pytestmark = pytest.mark.slow
+# Minutes of browser work: run first on the two workers of make test (early, tests/conftest.py).
+# Still in make soak (slow) until the open failure is fixed: in 3 of 3 runs at load 5-20 the link
+# was lost for ~1 s again and again from the second scripted demonstration on (the interrupted one,
+# test 4; "implausible" measurements 3 -> 112), so that demonstration and then stroke 1 aborted.
+# The same two demonstrations through the appliance API alone do not lose the link.
+pytestmark = [pytest.mark.early, pytest.mark.slow]
 
 from tests.support.browser import (
     button,
@@ -75,13 +79,21 @@ PAGE_LOAD_MS = 600_000
 LOW_DPR = "?fixedDpr=0.5"
 
 
+# The guided calibration with its fewest orientations (the start and three on the cone) and a
+# 5 cm lift: still a fit that passes the quality limits and is saved, in half the robot time.
+CALIBRATION = {"poses": 3, "lift_m": 0.05}
+
+
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory, browser_context_factory):
     """The module's appliance, panel and pages. The panel is up, and the controlling browser
     connected to it, BEFORE the appliance starts: the first test checks that client's live plots
     once samples come."""
     data_dir = tmp_path_factory.mktemp("appliance")
-    app = Appliance(appliance_config(), data_dir, lockstep=True)
+    config = appliance_config()
+    for key, value in CALIBRATION.items():
+        setattr(config.calibration, key, value)
+    app = Appliance(config.validate(), data_dir, lockstep=True)
     # 15 Hz scene updates (the panel's default is 30): less for the software-rendered 3D views of
     # several browsers on a shared 2-core machine to draw.
     panel = Panel(app, port=0, data_dir=data_dir, print_fn=lambda *_a: None, scene_hz=15.0).start()
@@ -96,6 +108,23 @@ def rig(tmp_path_factory, browser_context_factory):
             page.close()
         panel.stop()
         app.stop()
+
+
+@pytest.fixture(autouse=True)
+def screenshots_of_a_failure(request):
+    """Every open page's screen when a test failed (test-artifacts/ui/jobs_FAILED_<test>_<page>.png)."""
+    failed_before = request.session.testsfailed
+    yield
+    rig = (getattr(request.node, "funcargs", None) or {}).get("rig")
+    if rig is None or request.session.testsfailed == failed_before:
+        return
+    for role in ("owner", "watcher"):
+        page = rig.get(role)
+        if page is not None and not page.is_closed():
+            try:
+                page.screenshot(path=str(ARTIFACTS / f"jobs_FAILED_{request.node.name}_{role}.png"), timeout=60_000)
+            except Exception:  # noqa: BLE001 - a screenshot must not hide the failure itself
+                pass
 
 
 @pytest.fixture
@@ -211,9 +240,8 @@ def test_scripted_demonstration_is_recorded_under_its_name_replayed_as_a_replay(
 HAND_OFFSET_M = (0.0, -0.6, 0.2)
 
 
-# Every mouse event on the 3D view waits for the software renderer's frames, and the moving arm
-# keeps it drawing: minutes on a loaded 2-core machine. Deleting is in the default suite below.
-@pytest.mark.slow
+# Every mouse event on the 3D view waits for the software renderer's frames (drawn at half
+# resolution, LOW_DPR): three mouse moves, about 20 s in all beside another worker.
 def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm(rig, app):
     page = owner_page(rig)
     panel = rig["panel"]
@@ -257,9 +285,6 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm(rig, app):
         app.set_mode("hold")
 
 
-# FAILS at the time of writing (the "still arm" episode is not found by name after Stop recording;
-# unresolved): in make soak until fixed, so that the default suite stays green. Deletion is tested here.
-@pytest.mark.slow
 def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_left_out_of_defaults_and_deleted(rig, app):
     page = owner_page(rig)
     try:
@@ -289,7 +314,11 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_left_out_of_de
         confirm_motion(page)
         # STOP at its first progress line: the whole demonstration lasts seconds in lockstep, and a
         # click waits for the browser (a later phase may be over before the click lands).
-        wait_text(page, "scripted demonstrator:", 120_000)
+        wait_text(page, re.compile("scripted demonstrator:|the scripted demonstration failed"), 120_000)
+        # A host that starves the lockstep emulator for a second loses the link: the arm holds and
+        # the demonstration fails before its first progress line (said plainly, not waited out).
+        line = page.get_by_text(re.compile("scripted demonstrator:|the scripted demonstration failed")).filter(visible=True).first.inner_text()
+        assert "failed" not in line, f"the demonstration failed before it could be stopped: {line}"
         press(page, "STOP")
         wait_text(page, "the scripted demonstration failed", 120_000)
         failed = next(e for e in app.episodes("demonstration") if e.name == "interrupted")
@@ -439,9 +468,12 @@ def test_export_in_each_format_downloads_a_dataset_that_loads(rig, app, tmp_path
     # the session's strokes are listed too (the checklist followed the store): choose the demonstration only
     rollouts = page.locator("label").filter(has_text=" · rollout").all_inner_texts()
     assert len(rollouts) == 3, rollouts
-    for label in rollouts:
-        click(page.get_by_text(label, exact=True))
-        assert wait_until(lambda label=label: not checkbox(page, label).is_checked(), 60.0), label
+    listed = [text for text in page.locator("label").all_inner_texts() if re.match(r"\d+: ", text)]
+    for label in listed:  # the rollouts and the hand-dragged demonstration ticked; the flagged ones not
+        if label != mine and checkbox(page, label).is_checked():
+            # the checklist's label (the dropdowns of other tabs list the same text as options)
+            click(page.locator("label").filter(has_text=re.compile(f"^{re.escape(label)}$")).first)
+            assert wait_until(lambda label=label: not checkbox(page, label).is_checked(), 60.0), label
     assert checkbox(page, mine).is_checked()
     frames = {}
     for fmt in ("lerobot", "hdf5", "csv"):
@@ -481,7 +513,7 @@ def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_tab
     press(page, "Guided calibration")
     wait_text(page, "tilt the tool through", 120_000)
     preview = page.locator(".mantine-Modal-body").filter(has_text="trajectory length").first.inner_text()
-    assert "not known" not in preview and "0.300 m" in preview, preview
+    assert "not known" not in preview and f"{2 * CALIBRATION['lift_m']:.3f} m" in preview, preview  # up and down
     confirm_motion(page)
     wait_text(page, "calibrating (", 120_000)
     wait_text(page, "Calibration result", 120_000)
@@ -489,6 +521,7 @@ def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_tab
     assert "None" not in table and "condition number" in table
     mass = table.split("tool mass (kg)")[1].split()[0]
     assert len(mass.replace(".", "").lstrip("0")) <= 3, mass  # 3 significant digits
+    assert table.split("orientations")[1].split()[0] == str(CALIBRATION["poses"] + 1)  # [calibration]: the start and 3
     files = list((rig["data_dir"] / "calibration").glob("*.json"))
     assert len(files) == 1 and files[0].name in table
     shot(page, "calibration")
@@ -499,9 +532,10 @@ def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_tab
 
 def test_login_with_token_and_refusal_without(rig, app, tmp_path):
     panel = Panel(app, port=0, data_dir=tmp_path, require_token=True, print_fn=lambda *_a: None).start()
-    page = watcher_page(rig)  # the watcher goes to the token-guarded panel and back (no third page)
+    # A page of its own, closed after: one page load (sending the watcher there and back again was
+    # two, and the reload's first draw held up the other page for tens of seconds).
+    page = open_panel(rig["context"], panel.url + LOW_DPR, PAGE_LOAD_MS)
     try:
-        page.goto(panel.url, timeout=PAGE_LOAD_MS)
         wait_for_button(page, "Sign in", PAGE_LOAD_MS)
         assert button(page, "STOP").count() == 0
         sign_in(page, "not-the-token")
@@ -510,7 +544,7 @@ def test_login_with_token_and_refusal_without(rig, app, tmp_path):
         sign_in(page, (tmp_path / TOKEN_FILE).read_text().strip())
         wait_for_button(page, "STOP", PAGE_LOAD_MS)
     finally:
-        page.goto(rig["panel"].url + LOW_DPR, timeout=PAGE_LOAD_MS)
+        page.close()
         panel.stop()
 
 
