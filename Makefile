@@ -18,11 +18,13 @@ run: $(STAMP)
 # The import contracts (pyproject.toml [tool.importlinter]: the layers) first, then the suite
 # on two workers (pytest-xdist): most tests wait on the processes they start (emulator, link,
 # browser), so two share the 2 cores of the CI machine; --dist loadscope keeps each module
-# (and its module-scoped appliance or browser) on one worker.
+# (and its module-scoped appliance or browser) on one worker, and --no-loadscope-reorder keeps
+# the collection's order (tests/conftest.py starts the minutes-long modules first; by default
+# xdist would start the modules with the most tests first).
 TEST_WORKERS ?= 2
 test: $(STAMP)
 	$(VENV)/bin/lint-imports --no-cache
-	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadscope
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadscope --no-loadscope-reorder
 
 # Benchmarks print `BENCH <name> <value> <unit>` lines; not part of `make test`.
 # Every benchmark runs even when an earlier one fails; the failures are listed at the end
