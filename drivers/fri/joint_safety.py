@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from drivers.fri.lwr_kinematics import flange_poses
-from drivers.fri.safety import LWR_JOINT_NAMES, SafetyLimits, TrajectoryRejected
+from drivers.fri.safety import LWR_JOINT_NAMES, SafetyLimits, TrajectoryRejected, checked_timing
 
 
 def _first_joint_beyond(values: np.ndarray, bound: np.ndarray) -> tuple[int, int] | None:
@@ -30,19 +30,8 @@ def check_joint_trajectory(points: np.ndarray, limits: SafetyLimits, start_joint
     ``flange_to_tcp``: the TCP in the flange frame (4x4; identity: the flange)."""
     points = np.atleast_1d(points)
     n = len(points)
-    if n == 0:
-        raise TrajectoryRejected("point count", 0, 0, "at least 1")
-    for name in ("t_s", "jnt_pos"):
-        finite = np.isfinite(points[name]).reshape(n, -1).all(axis=1)
-        if not finite.all():
-            raise TrajectoryRejected(f"finite {name}", int(np.flatnonzero(~finite)[0]), float("nan"), "finite numbers")
-    t = points["t_s"].astype(float)
+    t = checked_timing(points, ("jnt_pos",))
     q = points["jnt_pos"].astype(float)
-    if n > 1:
-        not_increasing = np.flatnonzero(np.diff(t) <= 0)
-        if not_increasing.size:
-            i = int(not_increasing[0]) + 1
-            raise TrajectoryRejected("increasing time t_s", i, float(t[i]), f"> {t[i - 1]:.6g} s")
     q_deg = np.rad2deg(q)
     lo, hi = np.asarray(limits.joint_min_deg), np.asarray(limits.joint_max_deg)
     for values, bound, side in ((-q_deg, -lo, "min"), (q_deg, hi, "max")):

@@ -208,18 +208,13 @@ def _first_beyond(values: np.ndarray, bound: float) -> int | None:
     return int(bad[0]) if bad.size else None
 
 
-def check_trajectory(points: np.ndarray, limits: SafetyLimits, start_frame=None) -> None:
-    """Raise TrajectoryRejected unless every point of ``points`` (SETPOINT_DTYPE)
-    is within ``limits``: finite values, increasing time, valid rotations,
-    workspace box, speed, angular speed, acceleration, force, torque,
-    stiffness and damping ranges; and, with ``start_frame`` (12 floats, the
-    current pose), a first point within max_start_offset_m of it.
-    """
-    points = np.atleast_1d(points)
+def checked_timing(points: np.ndarray, fields) -> np.ndarray:
+    """The times t_s (float, s) of a trajectory's ``points`` (at least one, SETPOINT_DTYPE);
+    TrajectoryRejected unless t_s and every field of ``fields`` are finite and t_s increases."""
     n = len(points)
     if n == 0:
         raise TrajectoryRejected("point count", 0, 0, "at least 1")
-    for name in ("t_s", "cart_pos", "tcp_ft", "cart_stiffness", "cart_damping"):
+    for name in ("t_s", *fields):
         finite = np.isfinite(points[name]).reshape(n, -1).all(axis=1)
         if not finite.all():
             i = int(np.flatnonzero(~finite)[0])
@@ -230,6 +225,19 @@ def check_trajectory(points: np.ndarray, limits: SafetyLimits, start_frame=None)
         if not_increasing.size:
             i = int(not_increasing[0]) + 1
             raise TrajectoryRejected("increasing time t_s", i, float(t[i]), f"> {t[i - 1]:.6g} s")
+    return t
+
+
+def check_trajectory(points: np.ndarray, limits: SafetyLimits, start_frame=None) -> None:
+    """Raise TrajectoryRejected unless every point of ``points`` (SETPOINT_DTYPE)
+    is within ``limits``: finite values, increasing time, valid rotations,
+    workspace box, speed, angular speed, acceleration, force, torque,
+    stiffness and damping ranges; and, with ``start_frame`` (12 floats, the
+    current pose), a first point within max_start_offset_m of it.
+    """
+    points = np.atleast_1d(points)
+    n = len(points)
+    t = checked_timing(points, ("cart_pos", "tcp_ft", "cart_stiffness", "cart_damping"))
     frames = points["cart_pos"].reshape(n, 3, 4).astype(float)
     pos = frames[:, :, 3]
     rot = frames[:, :, :3]
