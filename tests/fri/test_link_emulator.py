@@ -3,12 +3,12 @@ import numpy as np
 import pytest
 
 from drivers.fri.codec import FriState
-from drivers.fri.link import ControlResult, LinkConfig, TrajectoryState
+from drivers.fri.link import LinkConfig
 from drivers.fri.process import LinkProcess
 from drivers.fri.safety import SafetyLimits
-from drivers.fri.shm_protocol import ControlOp
-from drivers.types import LinkMode, SafetyFlag
+from drivers.types import LinkMode
 from tests.support.fri_fake_krc import trajectory
+from tests.support.stalled_stream import stall_a_stream
 
 emulator = pytest.importorskip("sim.emulator")
 
@@ -53,18 +53,7 @@ def test_stale_stream_makes_the_emulated_robot_hold(link_and_emulator):
     frames = np.repeat(here[None, :], n, axis=0)
     frames[:, 3] += np.linspace(0.0, 0.01, n)  # 1 cm along x in 0.4 s
     points = trajectory(frames, trajectory_id=900, stiffness=(2000, 2000, 2000, 200, 200, 200))
-    # a streamer that announces 400 points and stalls after 150
-    cursor = link._setpoints.write_count
-    link._setpoints.push_many(points[:150])
-    result = client._send(ControlOp.START_TRAJECTORY, 1.0, trajectory_id=900, count=n, cursor=cursor)
-    assert result == ControlResult.OK
-    reader = client.samples()
-    st = client.wait_until(lambda s: s.trajectory_state != TrajectoryState.RUNNING, 10.0, "the trajectory to end")
-    assert st.trajectory_state == TrajectoryState.ABORTED_WATCHDOG and st.mode == LinkMode.HOLD
-    client.wait_until(lambda s: s.cycles > st.cycles + 300, 10.0, "300 cycles of hold")
-    samples = reader.read()
-    held = samples[samples["mode"] == LinkMode.HOLD]
-    assert np.all(held["safety_flags"] & SafetyFlag.WATCHDOG_HOLD)
+    held = stall_a_stream(client, points, pushed=150, hold_cycles=300)  # announces 400 points, stalls after 150
     # it holds where the stall left it: the setpoint stays put, the arm settles near it
     np.testing.assert_allclose(held["setpoint_cart_pos"][:, 3], held["setpoint_cart_pos"][0, 3], atol=1e-6)
     assert abs(held["msr_cart_pos"][-1, 3] - held["setpoint_cart_pos"][0, 3]) < 0.001

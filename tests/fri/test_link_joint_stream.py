@@ -9,9 +9,9 @@ from drivers.fri.codec import ControlMode, FriState
 from drivers.fri.link import LinkConfig, TrajectoryState
 from drivers.fri.process import LinkProcess
 from drivers.fri.safety import SafetyLimits, TrajectoryRejected
-from drivers.fri.shm_protocol import ControlOp
 from drivers.fri.trajectory import joint_point_to_point, point_to_point
 from drivers.types import LinkMode, SafetyFlag
+from tests.support.stalled_stream import stall_a_stream
 
 emulator = pytest.importorskip("sim.emulator")
 
@@ -94,17 +94,7 @@ def test_a_stalled_joint_stream_holds_where_it_stalled(client):
     q0 = _joints(client)
     points = joint_point_to_point(q0, q0 - MOVE, 1.0)
     points["trajectory_id"] = 901
-    cursor = client._setpoints.write_count
-    client._setpoints.push_many(points[:400])  # announces 1001 points, stalls after 400
-    assert client._send(ControlOp.START_TRAJECTORY, 1.0, trajectory_id=901, count=len(points), cursor=cursor,
-                        joint=1) == 0
-    reader = client.samples()
-    st = client.wait_until(lambda s: s.trajectory_state != TrajectoryState.RUNNING, 10.0, "the trajectory to end")
-    assert st.trajectory_state == TrajectoryState.ABORTED_WATCHDOG and st.mode == LinkMode.HOLD
-    client.wait_until(lambda s: s.cycles > st.cycles + 400, 10.0, "400 cycles of hold")
-    held = reader.read()
-    held = held[held["mode"] == LinkMode.HOLD]
-    assert np.all(held["safety_flags"] & SafetyFlag.WATCHDOG_HOLD)
+    held = stall_a_stream(client, points, pushed=400, hold_cycles=400, joint=True)  # 1001 announced
     # the KRC is commanded the stalled point, constant; the arm settles there, short of the far end
     assert np.abs(held["cmd_jnt_pos"] - held["cmd_jnt_pos"][0]).max() < 1e-6
     assert np.abs(held["cmd_jnt_pos"][0] - points["jnt_pos"][399]).max() < 1e-3
