@@ -56,6 +56,7 @@ from sim.emulator.cycle_timing import tighten_timer_slack
 
 _STOP_CHECK_EVERY = 64
 _FT_SWITCH_INTERVAL_S = 0.0001
+_FT_POLL_WAIT_S = 0.002  # lockstep: how long a step waits for the F/T poll of a polling remote
 LOCKSTEP_RESEND_S = 0.02  # a lockstep measurement nobody received goes out again after this long
 LOCKSTEP_PROBE_S = 1.0  # a lockstep measurement unanswered this long goes out again (counted in lockstep_probes)
 _LOCKSTEP_STOP_CHECK_S = 0.1  # a lockstep wait for an answer looks at the stop request this often
@@ -267,7 +268,7 @@ class EmulatorCycle:
         # arrived. The pairing is fixed (the step reads no socket), so it is the
         # same however the processes are scheduled, and the two run in parallel.
         krc, spin = self.krc, self.config.lockstep_spin_s
-        control = self.control
+        control, ft = self.control, self.ft_in_loop
         wire = self._advance()
         n = 0
         while n % _STOP_CHECK_EVERY != 0 or not stop():
@@ -280,6 +281,8 @@ class EmulatorCycle:
             krc.on_sent(self._sent_sim_s)
             self._wall_minus_perf_s = time.time() - perf_counter()
             sent = wire
+            if ft is not None:
+                self._serve_ft_poll_first(ft)
             wire = self._advance()
             if control is not None:
                 # Control requests are served only here and while waiting for the answer,
@@ -326,6 +329,25 @@ class EmulatorCycle:
                 probe_s = now + LOCKSTEP_PROBE_S
                 self.lockstep_probes += 1
                 self._send_measurement(wire, now)
+
+    def _serve_ft_poll_first(self, ft) -> None:
+        """Lockstep: when the remote polled the F/T sensor last cycle, wait (at most
+        ``_FT_POLL_WAIT_S``) for this cycle's poll and answer it before the physics steps, so the
+        remote computes its answer while the physics runs instead of waiting on it. The reply is
+        this measurement's wrench whenever it is served (``_ft_truth`` changes only at a send):
+        the wait changes when, never what."""
+        polls = ft.stats.frames_from_clients
+        if polls == self._ft_polls_seen:
+            return  # no poll last cycle: a remote without the sensor is not kept waiting
+        self._ft_polls_seen = polls
+        deadline = perf_counter() + _FT_POLL_WAIT_S
+        while ft.stats.frames_from_clients == polls:
+            timeout = deadline - perf_counter()
+            if timeout <= 0:
+                return
+            readable, _, _ = select.select(ft.sockets(), (), (), timeout)
+            if readable:
+                ft.serve_ready(readable)
 
     def _spin_for_answer(self, seq: int, until_s: float) -> None:
         """Poll the socket without sleeping: a prompt answer then costs no wake-up."""

@@ -120,6 +120,7 @@ class Emulator(EmulatorCycle):
             raise
         self._fds = [self.fri_sock] + ([self.control.sock] if self.control else [])
         self.ft_in_loop = self.ft_server if config.lockstep else None  # the F/T bus served by the cycle loop
+        self._ft_polls_seen = 0  # the F/T bus's frames from clients when the last step began (lockstep)
         self._rxbuf = bytearray(4096)
         self._rxview = memoryview(self._rxbuf)
         self.send_jitter = TimingRing()

@@ -25,11 +25,13 @@ def bring_up(app):
     return app
 
 
-def start_appliance(data_dir, lockstep: bool = False):
-    """A started Appliance on the emulator (real time unless ``lockstep``), robot holding."""
+def start_appliance(data_dir, lockstep: bool = False, hold_clock: bool = False):
+    """A started Appliance on the emulator (real time unless ``lockstep``), robot holding.
+    ``hold_clock`` (lockstep): the emulator steps only while something waits on the robot, so an
+    appliance whose robot stands idle costs no CPU (its tab's work runs beside it)."""
     from appliance.service import Appliance
 
-    return bring_up(Appliance(appliance_config(), data_dir, lockstep=lockstep))
+    return bring_up(Appliance(appliance_config(), data_dir, lockstep=lockstep or hold_clock, hold_clock=hold_clock))
 
 
 def serve_process(tmp_path, lockstep: bool = False):

@@ -1,4 +1,4 @@
-"""The Trials tab in real headless Chromium against the REAL appliance (emulator at 1 kHz):
+"""The Trials tab in real headless Chromium against the REAL appliance (lockstep emulator, held clock):
 a mistaken range refused in one line, a domain-randomisation trial started, paused, resumed and
 finished from the panel, and a transfer trial whose robot target rollouts are judged in the
 outcome dialog."""
@@ -17,7 +17,8 @@ pytestmark = pytest.mark.early  # minutes long: started first on the two workers
 
 @pytest.fixture(scope="module")
 def robot(tmp_path_factory):
-    app = start_appliance(tmp_path_factory.mktemp("appliance"))
+    # The tab's trials run in MuJoCo beside the robot, which stands: a held lockstep clock idles it.
+    app = start_appliance(tmp_path_factory.mktemp("appliance"), hold_clock=True)
     yield app
     app.stop()
 
