@@ -3,10 +3,9 @@
 The appliance (its link in its own process) and the lockstep emulator (its own process, scene
 ball-in-a-cup: the bare arm with the task's ball, sim/task_emulation.py), the appliance holding
 the clock as `appliance trial transfer --target emulator` does. Each rollout: the checks, the
-joint move back to the swing's start, the 3 s swing's joints streamed over FRI in joint position
-control, the ball scored by the emulator (appliance/trials/robot_rollout.py). The swing is a
-quarter of the demonstration's forcing, the most the LWR 4+'s A3 (128 deg/s) lets run: the
-demonstration itself needs 458 deg/s of A3 and is refused without moving. Also printed: how far
+joint move back to the swing's start, the 4 s swing's joints streamed over FRI in joint position
+control, the ball scored by the emulator (appliance/trials/robot_rollout.py). The swing is the
+imitated demonstration itself (every axis within the LWR 4+'s speeds). Also printed: how far
 the emulated ball ends from the in-process task's on the same joint motion. Same-run baselines: the same rollout in-process (MuJoCo in C), and the
 emulator's own step cost of the task ball per FRI cycle (the ball's scene stepped once with the
 arm's state copied in).
@@ -36,7 +35,7 @@ LIMITS = dict(link_loss_timeout_s=1.0, watchdog_timeout_s=0.5)
 
 
 def _request(seed: int) -> RolloutRequest:
-    return RolloutRequest(TASK, demonstration_dmp(TASK).weights * 0.25, 37.0, 1, seed)
+    return RolloutRequest(TASK, demonstration_dmp(TASK).weights, 37.0, 1, seed)
 
 
 def _ball_step_us(cycles: int = 3000) -> float:

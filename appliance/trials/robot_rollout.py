@@ -1,8 +1,8 @@
 """A transfer trial's target rollout executed on the robot over FRI (the emulator or a KRC).
 
 The rollout's DMP gives the task's joint trajectory at 1 kHz (sim/tasks: the cup's planar
-inverse kinematics, or the basketball's three moved joints with the rest at home), held at
-its last point up to the task's rollout duration as in-process. The link streams it as it is,
+inverse kinematics, or the basketball's three moved joints with the rest at home) over the
+task's whole rollout, exactly as in-process (skill_tasks.joint_trajectory). The link streams it as it is,
 in the KRC's joint position control (drivers/fri: the joint stream, FRI POSITION), the control
 law the in-process tasks model; the thesis moves the joints too.
 
@@ -32,13 +32,12 @@ import numpy as np
 from appliance import motion
 from appliance.errors import UserError
 from appliance.motion import CheckedMotion, MotionError, MotionRefused
-from appliance.trials.skill_tasks import RolloutRequest, RolloutResult, demonstration_dmp, policy_path
+from appliance.trials.skill_tasks import RolloutRequest, RolloutResult, demonstration_dmp, joint_trajectory
 from drivers.fri.joint_safety import check_joint_trajectory
 from drivers.fri.lwr_kinematics import flange_to_tcp
 from drivers.fri.safety import TrajectoryRejected
 from drivers.fri.trajectory import from_joint_samples, joint_move_duration_s, joint_point_to_point
 from sim.control import EmulatorControlError
-from sim.tasks import ball_in_cup, basketball
 from sim.tasks.scene import SceneError
 
 PERIOD_S = 0.001
@@ -46,19 +45,6 @@ PERIOD_S = 0.001
 START_MOVE_SHARE = 0.5
 START_MOVE_MIN_S = 1.0
 Confirm = Callable[[RolloutRequest, int, str], None]
-
-
-def joint_trajectory(request: RolloutRequest) -> np.ndarray:
-    """The rollout's joint setpoints (T, 7) rad at 1 kHz, as the in-process task tracks them."""
-    path = policy_path(request.task, request.weights)
-    if request.task == ball_in_cup.TASK_NAME:
-        n = int(round(ball_in_cup.ROLLOUT_DURATION_S / PERIOD_S))
-        path = np.vstack([path, np.repeat(path[-1:], max(0, n - len(path)), axis=0)])[:n]
-        return ball_in_cup.cup_joint_angles(path)
-    n = int(round(basketball.ROLLOUT_DURATION_S / PERIOD_S))
-    q = np.repeat(basketball.HOME_Q_RAD[None, :], len(path), axis=0)
-    q[:, list(basketball.MOVED_JOINTS)] = path
-    return np.vstack([q, np.repeat(q[-1:], max(0, n - len(q)), axis=0)])[:n]
 
 
 def joint_points(q: np.ndarray) -> np.ndarray:

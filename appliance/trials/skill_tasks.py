@@ -8,6 +8,10 @@ task parameter: string length in cm. Basketball: DMPs of joints A2, E1, A5, 20 k
 (N_w = 60), fitted to the scripted throw; task parameter: basket distance in cm, or
 (distance, rim height) in cm for the 2-D case.
 
+Every rollout's joint trajectory is checked first against the LWR 4+'s own axis ranges, speeds
+and accelerations by the link's check (drivers/fri/joint_safety.py), the check a target rollout
+passes on the robot: the simulated arm moves only as the real one may (`run_rollout`).
+
 A rollout is a pure function of (task, weights, task parameter, environment, seed): the
 seed draws the ball's initial millimetre jitter (sim/tasks). `RolloutRequest` is a small
 picklable record of exactly that, so a batch can run in another process (issue 16's
@@ -25,11 +29,17 @@ import numpy as np
 from appliance.errors import UserError
 from appliance.learning import DMP, Outcome, fit_dmp
 from sim.tasks import ball_in_cup, basketball, demonstrations
+from drivers.fri.joint_safety import check_joint_trajectory
+from drivers.fri.safety import SafetyLimits, TrajectoryRejected
+from drivers.fri.trajectory import from_joint_samples
 from sim.tasks.scene import JOINT_MAX_SPEED_RAD_S, SceneError
 
 N_KERNELS = 20
 CONTROL_PERIOD_S = 0.001
 TASK_NAMES = (ball_in_cup.TASK_NAME, basketball.TASK_NAME)
+#: The limits every in-process rollout is checked against: the LWR 4+'s own (the defaults of
+#: [limits], which a configuration may only lower; a target rollout is checked against those).
+LWR_LIMITS = SafetyLimits()
 
 
 @dataclass(frozen=True)
@@ -128,11 +138,43 @@ def physics(task: str, environment: int):
     return _PHYSICS[key]
 
 
+def rollout_steps(task: str) -> int:
+    """Control cycles (1 kHz) of one rollout of the task."""
+    module = ball_in_cup if task == ball_in_cup.TASK_NAME else basketball
+    return int(round(module.ROLLOUT_DURATION_S / CONTROL_PERIOD_S))
+
+
 def policy_path(task: str, weights) -> np.ndarray:
-    """The DMP rollout (T, D) of weights (D, N) at 1 kHz: cup y/z (m) or joint angles (rad)."""
+    """The DMP rollout (T, D) of weights (D, N) at 1 kHz over the task's whole rollout: cup
+    y/z (m) or joint angles (rad). The DMP is integrated on past its duration (the forcing
+    gone, it settles on the goal by itself), so the path comes to rest smoothly instead of
+    being held at a last point it may pass at speed."""
     dmp = demonstration_dmp(task)
     w = np.asarray(weights, dtype=float).reshape(dmp.weights.shape)
-    return dmp.rollout(CONTROL_PERIOD_S, weights=w).positions
+    return dmp.rollout(CONTROL_PERIOD_S, weights=w, n_steps=rollout_steps(task)).positions
+
+
+def joint_trajectory(request: RolloutRequest) -> np.ndarray:
+    """The rollout's joint setpoints (T, 7) rad at 1 kHz, as the in-process task tracks them and
+    the robot streams them (appliance/trials/robot_rollout.py). Raises SceneError for a cup
+    path out of the arm's reach."""
+    path = policy_path(request.task, request.weights)
+    if request.task == ball_in_cup.TASK_NAME:
+        return ball_in_cup.cup_joint_angles(path)
+    q = np.repeat(basketball.HOME_Q_RAD[None, :], len(path), axis=0)
+    q[:, list(basketball.MOVED_JOINTS)] = path
+    return q
+
+
+def limits_refusal(q: np.ndarray, limits: SafetyLimits = LWR_LIMITS, flange_to_tcp=None) -> str | None:
+    """Why the link's own check (drivers/fri/joint_safety.py) refuses joint trajectory q (T, 7)
+    rad at 1 kHz under ``limits``, or None."""
+    try:
+        check_joint_trajectory(from_joint_samples(np.arange(len(q)) * CONTROL_PERIOD_S, q), limits,
+                               flange_to_tcp=flange_to_tcp)
+    except TrajectoryRejected as exc:
+        return f"motion refused: {exc}"
+    return None
 
 
 def simulate(request: RolloutRequest, scene=None):
@@ -156,9 +198,16 @@ def simulate(request: RolloutRequest, scene=None):
 
 
 def run_rollout(request: RolloutRequest) -> RolloutResult:
-    """One rollout's result. A motion out of the arm's reach or joint range is not run and
-    scores 0 (the robot would refuse it), with the reason in info["refused"]."""
+    """One rollout's result. A motion the LWR 4+ cannot make - out of the arm's reach, or
+    beyond an axis's range, speed or acceleration (the link's check with the LWR's own
+    limits, as a target rollout on the robot is checked: appliance/trials/robot_rollout.py)
+    - is not run and scores 0, with the reason, naming the axis and the limit, in
+    info["refused"]. Exploration noise can push a rollout there; the search then learns
+    from a zero, as it would on the robot."""
     try:
+        refusal = limits_refusal(joint_trajectory(request))
+        if refusal is not None:
+            return RolloutResult(0.0, False, {"refused": refusal})
         trace, result = simulate(request)
     except SceneError as error:
         return RolloutResult(0.0, False, {"refused": str(error)})

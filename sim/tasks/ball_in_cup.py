@@ -27,11 +27,12 @@ ENVIRONMENT_DENSITIES = (1.2, 1.5, 2.0, 2.5, 3.0)
 STRING_LENGTHS_CM = tuple(range(29, 44))  # thesis 5.5.5: 29, 30, ..., 43 cm
 START_STRING_LENGTH_CM = 37.0  # thesis 5.3.4: incremental learning starts at 37 cm
 TIMESTEP_S = 0.001
-ROLLOUT_DURATION_S = 3.0
+ROLLOUT_DURATION_S = 4.0
 REWARD_ALPHA_PER_M2 = 100.0
 REST_WINDOW_S = 0.25
-#: Cup flange position at rest (base frame, metres) and the IK's link lengths.
-HOME_CUP_YZ_M = (0.40, 0.75)
+#: Cup flange position at rest (base frame, metres): the wrist high over the shoulder, where A2
+#: moves the cup fastest along y for its speed (the swing's binding axis); and the IK's link lengths.
+HOME_CUP_YZ_M = (0.15, 0.95)
 SHOULDER_HEIGHT_M = 0.3105
 UPPER_ARM_M = 0.400
 FOREARM_M = 0.390

@@ -31,8 +31,9 @@ BASKET_DISTANCES_CM = tuple(range(120, 241, 10))
 START_BASKET_DISTANCE_CM = 180.0
 DEFAULT_RIM_HEIGHT_CM = 0.0
 MOVED_JOINTS = (1, 2, 5)  # A2, E1, A5
-#: Home pose (rad): arm leaning back, elbow slightly bent, holder opening up.
-HOME_Q_RAD = np.array([0.0, 0.9, 0.0, 0.4, 0.0, -0.5, 0.0])
+#: Home pose (rad): arm leaning back, elbow nearly straight (the longest lever for the throw),
+#: holder opening up and back.
+HOME_Q_RAD = np.array([0.0, 0.9, 0.0, 0.2, 0.0, -0.2, 0.0])
 TIMESTEP_S = 0.001
 ROLLOUT_DURATION_S = 2.0
 REWARD_ALPHA_PER_M2 = 10.0

@@ -133,7 +133,7 @@ def test_rollouts_are_deterministic_given_weights_parameter_environment_and_seed
 
 def test_imitated_demonstrations_need_policy_search_at_the_thesis_start_parameters():
     swing = SkillTask("ball-in-a-cup", 1).rollout(demonstration_dmp("ball-in-a-cup").weights, 37.0)
-    assert swing.info["max_height_above_rim_m"] > 0.02 and 0.0 < swing.reward < 0.5 and not swing.success
+    assert swing.info["max_height_above_rim_m"] > 0.02 and 0.0 < swing.reward < 0.9 and not swing.success
     throw = SkillTask("basketball", 1).rollout(demonstration_dmp("basketball").weights, 180.0)
     assert 0.05 < throw.reward < 0.9 and not throw.success
 
@@ -167,7 +167,7 @@ def test_a_rollout_replays_to_an_mcap_file_foxglove_and_ros2_readers_decode(tmp_
                 tools += 1
     np.testing.assert_array_equal(np.array(balls), trace.ball_position)
     np.testing.assert_array_equal(np.array(joints), trace.q)
-    assert tools == len(trace.times) == 3000
+    assert tools == len(trace.times) == 4000
     assert metadata["rollout"]["task"] == "ball-in-a-cup" and metadata["rollout"]["seed"] == "3"
     assert float(metadata["rollout"]["reward"]) == result.reward
 
@@ -204,3 +204,67 @@ def test_a_rollout_runs_the_same_in_a_worker_process_of_the_rollout_executor():
              SkillTask("basketball", 4).rollout(requests[1].weights, 200.0, seed=12)]
     assert [(o.reward, o.success, o.info) for o in remote] == [(o.reward, o.success, o.info) for o in local]
     assert local[0].reward == run_batch([requests[0]])[0].reward       # the executor's seed is the rollout's
+
+
+#: The demonstrations keep every axis within this share of the LWR's speed and acceleration limits.
+DEMONSTRATION_MARGIN = 0.9
+
+
+def _peak_speeds_deg_s(q: np.ndarray) -> np.ndarray:
+    return np.abs(np.diff(np.rad2deg(q), axis=0)).max(axis=0) / DT
+
+
+@pytest.mark.parametrize("task, parameter", [("ball-in-a-cup", 37.0), ("basketball", 180.0)])
+def test_the_demonstrations_pass_the_links_own_check_with_a_margin(task, parameter):
+    # the same check (drivers/fri/joint_safety.py) a target rollout passes before it moves on the robot
+    import dataclasses
+
+    from appliance.trials.skill_tasks import LWR_LIMITS, joint_trajectory, limits_refusal
+    from drivers.fri.safety import LWR_JOINT_NAMES
+
+    q = joint_trajectory(RolloutRequest(task, demonstration_dmp(task).weights, parameter, 1, 0))
+    margin = dataclasses.replace(
+        LWR_LIMITS, max_joint_speed_deg_s=tuple(DEMONSTRATION_MARGIN * v for v in LWR_LIMITS.max_joint_speed_deg_s),
+        max_joint_acceleration_deg_s2=tuple(DEMONSTRATION_MARGIN * v for v in LWR_LIMITS.max_joint_acceleration_deg_s2))
+    assert limits_refusal(q, margin) is None
+    assert limits_refusal(q) is None
+    speeds = _peak_speeds_deg_s(q)
+    print(task, "peak axis speeds:", ", ".join(f"{n} {v:.0f}/{limit:g}" for n, v, limit in
+                                             zip(LWR_JOINT_NAMES, speeds, LWR_LIMITS.max_joint_speed_deg_s) if v > 0))
+    assert np.all(speeds <= DEMONSTRATION_MARGIN * np.asarray(LWR_LIMITS.max_joint_speed_deg_s))
+
+
+@pytest.mark.parametrize("task, seed", [("ball-in-a-cup", 1), ("basketball", 1)])
+def test_the_power_optimised_initial_policy_succeeds_and_passes_the_links_check(task, seed):
+    from appliance.learning.incremental import power_search
+    from appliance.trials.skill_tasks import definition, joint_trajectory, limits_refusal
+    from appliance.trials.trial_runner import initial_exploration
+
+    d, dmp = definition(task), demonstration_dmp(task)
+    result = power_search(SkillTask(task, 1, seed=seed), d.start_parameter, dmp.weights.reshape(-1),
+                          initial_exploration(task), 40, weights_shape=dmp.weights.shape, seed=seed)
+    assert result.success
+    weights = np.asarray(result.weights).reshape(dmp.weights.shape)
+    q = joint_trajectory(RolloutRequest(task, weights, d.start_parameter, 1, 0))
+    assert limits_refusal(q) is None
+    print(task, f"initial policy after {result.rollouts} rollouts, peak speed / limit:",
+          np.round(_peak_speeds_deg_s(q) / _lwr_speeds(), 2))
+
+
+def _lwr_speeds() -> np.ndarray:
+    from appliance.trials.skill_tasks import LWR_LIMITS
+    return np.asarray(LWR_LIMITS.max_joint_speed_deg_s)
+
+
+def test_a_rollout_beyond_the_lwrs_axis_limits_is_refused_in_process_as_on_the_robot():
+    from appliance.trials.skill_tasks import joint_trajectory, limits_refusal
+
+    request = RolloutRequest("ball-in-a-cup", demonstration_dmp("ball-in-a-cup").weights * 1.6, 37.0, 1, 0)
+    result = run_batch([request])[0]
+    assert result.reward == 0.0 and not result.success
+    assert result.info["refused"].startswith("motion refused: trajectory rejected: ")
+    assert "limit" in result.info["refused"] and "deg" in result.info["refused"]
+    assert result.info["refused"] == limits_refusal(joint_trajectory(request))   # the robot's words
+    fast_throw = demonstration_dmp("basketball").weights * 2.0
+    refused = run_batch([RolloutRequest("basketball", fast_throw, 180.0, 1, 0)])[0].info["refused"]
+    assert "max joint speed A2" in refused and "limit 110 deg/s" in refused

@@ -234,5 +234,5 @@ def test_the_trial_service_pauses_resumes_and_takes_the_operators_outcomes(tmp_p
     assert [p.seq for p in points] == list(range(status.rollouts))
     assert service.latest_rollout() is not None and service.latest_evaluation()["grid"]
     replay = service.replay(service.latest_rollout())
-    assert replay.q.shape == (3000, 7) and replay.ball_position.shape == (3000, 3)
+    assert replay.q.shape == (4000, 7) and replay.ball_position.shape == (4000, 3)   # the 4 s swing
     assert service.trials()[0]["status"] == "complete"

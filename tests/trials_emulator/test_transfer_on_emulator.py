@@ -41,15 +41,19 @@ def app(tmp_path_factory):
         yield appliance
 
 
-def _slow_swing(seed: int = 3) -> RolloutRequest:
-    # A quarter of the demonstration's forcing: the swing A3's 128 deg/s lets run (the scripted
-    # swing needs 458 deg/s of it, half the forcing 216); the ball stays below the rim.
-    return RolloutRequest(TASK, demonstration_dmp(TASK).weights * 0.25, 37.0, 1, seed)
+def _demonstrated_swing(seed: int = 3) -> RolloutRequest:
+    # The imitated swing itself: every axis within the LWR's speeds (A2 at 75 %, A3 at 65 %)
+    return RolloutRequest(TASK, demonstration_dmp(TASK).weights, 37.0, 1, seed)
+
+
+def _over_the_limits(seed: int = 0) -> RolloutRequest:
+    # 1.6 times the demonstration's forcing bends the elbow past A3's 120 deg range
+    return RolloutRequest(TASK, demonstration_dmp(TASK).weights * 1.6, 37.0, 1, seed)
 
 
 def test_a_target_rollout_runs_over_fri_and_the_emulator_scores_the_ball(app):
     rollouts = RobotRollouts(app, "emulator")
-    request = _slow_swing()
+    request = _demonstrated_swing()
     started = time.perf_counter()
     result = rollouts(request, 0, "target walk")
     elapsed = time.perf_counter() - started
@@ -60,6 +64,7 @@ def test_a_target_rollout_runs_over_fri_and_the_emulator_scores_the_ball(app):
     print("emulated vs in-process ball:", {k: (result.info[k], in_process.info[k]) for k in
                                           ("max_height_above_rim_m", "final_height_m", "final_radial_m")})
     assert result.success == in_process.success
+    assert in_process.info["max_height_above_rim_m"] > 0.05          # the swing brings the ball over the rim
     assert result.info["max_height_above_rim_m"] == pytest.approx(in_process.info["max_height_above_rim_m"], abs=0.01)
     assert result.info["final_height_m"] == pytest.approx(in_process.info["final_height_m"], abs=0.01)
     assert result.info["max_string_stretch"] < 0.01
@@ -77,7 +82,7 @@ def test_a_target_rollout_runs_over_fri_and_the_emulator_scores_the_ball(app):
 
 def test_with_target_operator_the_rollout_runs_after_the_confirmation_and_the_operator_judges_it(app):
     events = []
-    request = _slow_swing(seed=5)
+    request = _demonstrated_swing(seed=5)
 
     def confirm(request, seq, phase):
         events.append(("confirm", seq, app.client.status().trajectory_state.name))
@@ -91,18 +96,18 @@ def test_with_target_operator_the_rollout_runs_after_the_confirmation_and_the_op
     assert events[1][2] == "DONE"            # asked once the motion had run to its end
     assert events[0][2] != "RUNNING"          # confirmed before anything moved
     assert not result.success and result.info["miss_distance_cm"] == 12.0
-    refused = RobotRollouts(app, "operator", confirm=confirm, ask=ask)(
-        RolloutRequest(TASK, demonstration_dmp(TASK).weights, 37.0, 1, 0), 8, "target walk")
-    assert "max joint speed A3" in refused.info["refused"] and len(events) == 2  # nobody asked: nothing ran
+    refused = RobotRollouts(app, "operator", confirm=confirm, ask=ask)(_over_the_limits(), 8, "target walk")
+    assert "joint A3 max" in refused.info["refused"] and len(events) == 2  # nobody asked: nothing ran
 
 
 def test_a_rollout_the_limits_refuse_fails_with_the_refusal_and_nothing_moves(app):
     before = frame_to_matrix(app.client.status().msr_cart_pos)
-    request = RolloutRequest(TASK, demonstration_dmp(TASK).weights, 37.0, 1, 0)  # A3 at 458 deg/s
+    request = _over_the_limits()
     result = RobotRollouts(app, "emulator")(request, 1, "target walk")
     assert not result.success and result.reward == 0.0
     assert "motion refused" in result.info["refused"]
-    assert "max joint speed A3" in result.info["refused"] and "limit 128 deg/s" in result.info["refused"]
+    assert "joint A3 max" in result.info["refused"] and "limit 120 deg" in result.info["refused"]
+    assert result.info["refused"] == run_rollout(request).info["refused"]  # refused in-process in the same words
     after = frame_to_matrix(app.client.status().msr_cart_pos)
     assert np.linalg.norm(after[:3, 3] - before[:3, 3]) < 1e-3
 
@@ -119,9 +124,10 @@ def test_a_short_transfer_trial_with_target_emulator_stores_every_target_rollout
     assert target and all(r.source == "emulator" for r in target)
     assert all(r.source == "simulation" for r in stored if not r.phase.startswith("target"))
     # each target rollout either ran (the emulator's score) or was refused before it moved, naming the
-    # axis (the policies learnt from the scripted swing need A3 far beyond its 128 deg/s: all are refused)
+    # axis (exploration can push a rollout beyond an axis's limits, in-process as on the target)
     assert all("emulator_cycles" in r.info or re.search(r"motion refused: .*joint (speed )?[AE]\d",
                                                         r.info.get("refused", "")) for r in target)
+    assert any("emulator_cycles" in r.info for r in target)
     assert outcome.result["settings"]["target"] == "emulator"
     print(f"target rollouts {len(target)}, ran {sum('emulator_cycles' in r.info for r in target)}, "
           f"{rollouts.executed_s:.1f} s on the emulator")
@@ -150,15 +156,16 @@ def test_appliance_trial_transfer_target_emulator_from_the_command_line(tmp_path
                           "--budget", "2", "--initial-budget", "30", "--target-samples", "1", "--seed", "4"],
                          capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
-    # the LWR's axis speeds refuse these swings: said at the start, and per rollout
-    assert "warning: the safety limits refuse the ball-in-a-cup demonstration" in run.stderr
+    # the demonstration is within the LWR's axis limits: no warning, and the target rollouts run
+    assert "warning: the safety limits refuse" not in run.stderr
     assert Path(run.stdout.strip().splitlines()[-1]).is_file()
     with TrialStore(data_dir) as store:
         (trial,) = store.trials()
         target = [r for r in store.rollouts(trial.id) if r.phase.startswith("target")]
-    # each refused naming an axis's limit (its speed, or for some policies first its range)
-    assert target and all(r.source == "emulator" and re.search(r"joint (speed )?[AE]\d", r.info["refused"])
-                          for r in target)
+    # each ran on the emulator, or was refused before it moved naming an axis's limit
+    assert target and all(r.source == "emulator" for r in target)
+    assert all("emulator_cycles" in r.info or re.search(r"joint (speed )?[AE]\d", r.info["refused"]) for r in target)
+    assert any("emulator_cycles" in r.info for r in target)
 
 
 def test_the_panel_service_asks_to_run_a_target_rollout_then_for_its_outcome(app, tmp_path):
@@ -175,7 +182,7 @@ def test_the_panel_service_asks_to_run_a_target_rollout_then_for_its_outcome(app
     rollouts = RobotRollouts(app, "operator", confirm=service._confirm(context),
                              ask=service._operator(context, executed=True))
     results = []
-    worker = threading.Thread(target=lambda: results.append(rollouts(_slow_swing(seed=6), 3, "target walk")))
+    worker = threading.Thread(target=lambda: results.append(rollouts(_demonstrated_swing(seed=6), 3, "target walk")))
     worker.start()
     try:
         deadline = time.monotonic() + 120
@@ -206,7 +213,7 @@ def _fresh_rollout(data_dir) -> dict:
     with Appliance(cfg, data_dir, lockstep=True, hold_clock=True) as appliance:
         appliance.set_mode("hold")
         appliance.wait_connected(30.0)
-        return RobotRollouts(appliance, "emulator")(_slow_swing(), 0, "target walk").info
+        return RobotRollouts(appliance, "emulator")(_demonstrated_swing(), 0, "target walk").info
 
 
 @pytest.mark.slow  # two fresh appliances and emulators: 25 s
