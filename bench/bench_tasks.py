@@ -1,14 +1,17 @@
 """Benchmark of the transfer-trial tasks: rollouts per second on one core, headless.
 
-For each task: whole rollouts (weights -> DMP at 1 kHz -> joint setpoints -> MuJoCo under the
-position law, mujoco.rollout in C -> reward) with the imitated weights plus exploration
-noise, in one process and thread; then the parts: the DMP + inverse kinematics alone, and
-the physics alone. The same-run baseline is the bare arm model (scene_bare.xml: the arm
-and its planing tool, no ball, no air) stepped in C for the same number of steps, which
-shows what the task's physics (contacts, string, fluid) adds.
+For each task: whole rollouts (weights -> DMP at 1 kHz -> joint setpoints -> the link's check
+against the LWR's axis limits -> MuJoCo under the position law, mujoco.rollout in C -> reward)
+with the imitated weights plus exploration noise, in one process and thread; then the parts:
+the DMP alone, the check (with the inverse kinematics), and the physics alone. The same-run
+baseline is the bare arm model (scene_bare.xml: the arm and its planing tool, no ball, no
+air) stepped in C for the same number of steps, which shows what the task's physics
+(contacts, string, fluid) adds.
 
 Every figure is the best of --repeats runs by this process's CPU time (the machine may be
-shared); goal: ball-in-a-cup >= 10 rollouts/s of its 3 s swing.
+shared); goal: ball-in-a-cup >= 10 rollouts/s of its swing (4 s since the swing keeps within the
+LWR's axis speeds; the issue's goal was set for a 3 s one). The rollouts timed are ones that run:
+noisy draws the LWR's limits refuse (no physics) are drawn again, and counted.
 
 Run: .venv/bin/python bench/bench_tasks.py [--rollouts 20] [--repeats 3]
 """
@@ -24,8 +27,8 @@ import mujoco  # noqa: E402
 import mujoco.rollout  # noqa: E402
 import numpy as np  # noqa: E402
 
-from appliance.trials.skill_tasks import (RolloutRequest, demonstration_dmp, physics, policy_path,  # noqa: E402
-                                          run_batch)
+from appliance.trials.skill_tasks import (RolloutRequest, demonstration_dmp, joint_trajectory,  # noqa: E402
+                                          limits_refusal, physics, policy_path, run_batch)
 from sim.tasks import ball_in_cup, basketball  # noqa: E402
 from sim.tasks.scene import MODELS_DIR  # noqa: E402
 
@@ -59,19 +62,27 @@ def main() -> None:
     for task, (parameter, duration_s) in TASKS.items():
         w0 = demonstration_dmp(task).weights
         noise = 0.05 * np.std(w0)
-        requests = [RolloutRequest(task, w0 + rng.normal(0.0, noise, w0.shape), parameter, 1, k)
-                    for k in range(args.rollouts)]
+        # rollouts that run: a draw beyond the LWR's axis limits is refused before any physics
+        requests, draws = [], 0
+        while len(requests) < args.rollouts:
+            draws += 1
+            request = RolloutRequest(task, w0 + rng.normal(0.0, noise, w0.shape), parameter, 1, len(requests))
+            if limits_refusal(joint_trajectory(request)) is None:
+                requests.append(request)
         physics(task, 1)                                   # the scene is built once per process
         total = _best(lambda: run_batch(requests), args.repeats) / args.rollouts
         path = _best(lambda: [policy_path(task, r.weights) for r in requests], args.repeats) / args.rollouts
+        check = _best(lambda: [limits_refusal(joint_trajectory(r)) for r in requests], args.repeats) / args.rollouts
         steps = int(round(duration_s / 0.001))
         bare = _bare_arm_seconds(steps, args.repeats)
         print(f"BENCH tasks_{task}_rollouts_per_s {1.0 / total:.1f} rollouts/s")
         print(f"BENCH tasks_{task}_ms_per_rollout {total * 1e3:.1f} ms ({duration_s:.0f} s simulated at 1 kHz)")
         print(f"BENCH tasks_{task}_dmp_ms {path * 1e3:.2f} ms")
-        print(f"BENCH tasks_{task}_physics_us_per_step {(total - path) / steps * 1e6:.1f} us")
+        print(f"BENCH tasks_{task}_limits_check_ms {(check - path) * 1e3:.2f} ms (the link's check of the joints; "
+              f"{draws - len(requests)} of {draws} noisy draws refused by it)")
+        print(f"BENCH tasks_{task}_physics_us_per_step {(total - check) / steps * 1e6:.1f} us")
         print(f"BENCH tasks_{task}_bare_arm_us_per_step {bare / steps * 1e6:.1f} us")
-        print(f"BENCH tasks_{task}_vs_bare_arm {(total - path) / bare:.2f} x")
+        print(f"BENCH tasks_{task}_vs_bare_arm {(total - check) / bare:.2f} x")
 
 
 if __name__ == "__main__":

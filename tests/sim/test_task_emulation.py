@@ -42,7 +42,7 @@ def _retrace(task, parameter, environment):
 
 def test_the_ball_in_the_cup_on_a_recorded_arm_motion_retraces_the_in_process_rollout():
     # The arm is copied in (its motion given: the acceleration that took it from one state to the
-    # next imposed) instead of stepped with the ball: measured 0.011 mm at most over the 3 s swing.
+    # next imposed) instead of stepped with the ball: measured 0.004 mm at most over the 4 s swing.
     trace, score, error_m, result = _retrace("ball-in-a-cup", 37.0, 2)
     assert error_m.max() < 1e-4
     assert result["reward"] == pytest.approx(score.reward, abs=1e-4) and result["success"] == score.success
@@ -51,12 +51,14 @@ def test_the_ball_in_the_cup_on_a_recorded_arm_motion_retraces_the_in_process_ro
 
 def test_the_thrown_ball_on_a_recorded_arm_motion_flies_as_in_process():
     # The thrown ball rides the holder through a stiff contact, where MuJoCo's iterative solver
-    # (warm-started from a different history here) leaves a fraction of a millimetre by the release
-    # (measured 0.22 mm at 0.6 s), 1.8 mm at most over the flight; the rim crossing 0.6 mm apart.
+    # (warm-started from a different history here) leaves a fraction of a millimetre while the arm
+    # swings (measured 0.65 mm at 1.0 s), 1.8 mm at the release (1.1 s: the 50 cm holder's throw
+    # rides longer than the earlier short one's, then 0.22 mm at 0.6 s), 9 mm at most over the
+    # flight; the rim crossing 4.6 mm apart, the reward 0.012.
     trace, score, error_m, result = _retrace("basketball", 180.0, 1)
-    assert error_m[:600].max() < 1e-3 and error_m.max() < 5e-3
-    assert result["info"]["crossing_x_m"] == pytest.approx(score.info["crossing_x_m"], abs=5e-3)
-    assert result["reward"] == pytest.approx(score.reward, abs=0.01) and result["success"] == score.success
+    assert error_m[:1000].max() < 1.5e-3 and error_m.max() < 15e-3
+    assert result["info"]["crossing_x_m"] == pytest.approx(score.info["crossing_x_m"], abs=10e-3)
+    assert result["reward"] == pytest.approx(score.reward, abs=0.03) and result["success"] == score.success
 
 
 def test_a_drag_change_reaches_the_emulated_ball():
