@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 from appliance.trials.skill_tasks import (RolloutRequest, demonstration_dmp, joint_trajectory,  # noqa: E402
                                           limits_refusal, physics, policy_path, run_batch)
 from sim.tasks import ball_in_cup, basketball  # noqa: E402
-from sim.tasks.scene import MODELS_DIR  # noqa: E402
+from sim.tasks.scene import MODELS_DIR, SceneError  # noqa: E402
 
 TASKS = {"ball-in-a-cup": (37.0, ball_in_cup.ROLLOUT_DURATION_S), "basketball": (180.0, basketball.ROLLOUT_DURATION_S)}
 
@@ -67,8 +67,11 @@ def main() -> None:
         while len(requests) < args.rollouts:
             draws += 1
             request = RolloutRequest(task, w0 + rng.normal(0.0, noise, w0.shape), parameter, 1, len(requests))
-            if limits_refusal(joint_trajectory(request)) is None:
-                requests.append(request)
+            try:
+                if limits_refusal(joint_trajectory(request)) is None:
+                    requests.append(request)
+            except SceneError:                             # out of the arm's reach: refused too
+                pass
         physics(task, 1)                                   # the scene is built once per process
         total = _best(lambda: run_batch(requests), args.repeats) / args.rollouts
         path = _best(lambda: [policy_path(task, r.weights) for r in requests], args.repeats) / args.rollouts

@@ -31,7 +31,7 @@ from appliance.learning import DMP, Outcome, fit_dmp
 from sim.tasks import ball_in_cup, basketball, demonstrations
 from drivers.fri.joint_safety import check_joint_trajectory
 from drivers.fri.safety import SafetyLimits, TrajectoryRejected
-from drivers.fri.trajectory import from_joint_samples
+from drivers.types import SETPOINT_DTYPE
 from sim.tasks.scene import JOINT_MAX_SPEED_RAD_S, SceneError
 
 N_KERNELS = 20
@@ -169,9 +169,11 @@ def joint_trajectory(request: RolloutRequest) -> np.ndarray:
 def limits_refusal(q: np.ndarray, limits: SafetyLimits = LWR_LIMITS, flange_to_tcp=None) -> str | None:
     """Why the link's own check (drivers/fri/joint_safety.py) refuses joint trajectory q (T, 7)
     rad at 1 kHz under ``limits``, or None."""
+    points = np.zeros(len(q), SETPOINT_DTYPE)  # the fields the check reads (from_joint_samples' poses
+    points["t_s"] = np.arange(len(q)) * CONTROL_PERIOD_S  # are for plots: 5 ms a rollout saved)
+    points["jnt_pos"] = q
     try:
-        check_joint_trajectory(from_joint_samples(np.arange(len(q)) * CONTROL_PERIOD_S, q), limits,
-                               flange_to_tcp=flange_to_tcp)
+        check_joint_trajectory(points, limits, flange_to_tcp=flange_to_tcp)
     except TrajectoryRejected as exc:
         return f"motion refused: {exc}"
     return None
