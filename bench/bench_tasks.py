@@ -28,7 +28,7 @@ import mujoco.rollout  # noqa: E402
 import numpy as np  # noqa: E402
 
 from appliance.trials.skill_tasks import (RolloutRequest, demonstration_dmp, joint_trajectory,  # noqa: E402
-                                          limits_refusal, physics, policy_path, run_batch)
+                                          joint_limits_refusal, physics, policy_path, run_batch)
 from sim.tasks import ball_in_cup, basketball  # noqa: E402
 from sim.tasks.scene import MODELS_DIR, SceneError  # noqa: E402
 
@@ -68,14 +68,14 @@ def main() -> None:
             draws += 1
             request = RolloutRequest(task, w0 + rng.normal(0.0, noise, w0.shape), parameter, 1, len(requests))
             try:
-                if limits_refusal(joint_trajectory(request)) is None:
+                if joint_limits_refusal(joint_trajectory(request)) is None:
                     requests.append(request)
             except SceneError:                             # out of the arm's reach: refused too
                 pass
         physics(task, 1)                                   # the scene is built once per process
         total = _best(lambda: run_batch(requests), args.repeats) / args.rollouts
         path = _best(lambda: [policy_path(task, r.weights) for r in requests], args.repeats) / args.rollouts
-        check = _best(lambda: [limits_refusal(joint_trajectory(r)) for r in requests], args.repeats) / args.rollouts
+        check = _best(lambda: [joint_limits_refusal(joint_trajectory(r)) for r in requests], args.repeats) / args.rollouts
         steps = int(round(duration_s / 0.001))
         bare = _bare_arm_seconds(steps, args.repeats)
         print(f"BENCH tasks_{task}_rollouts_per_s {1.0 / total:.1f} rollouts/s")

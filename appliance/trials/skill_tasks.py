@@ -166,7 +166,7 @@ def joint_trajectory(request: RolloutRequest) -> np.ndarray:
     return q
 
 
-def limits_refusal(q: np.ndarray, limits: SafetyLimits = LWR_LIMITS, flange_to_tcp=None) -> str | None:
+def joint_limits_refusal(q: np.ndarray, limits: SafetyLimits = LWR_LIMITS, flange_to_tcp=None) -> str | None:
     """Why the link's own check (drivers/fri/joint_safety.py) refuses joint trajectory q (T, 7)
     rad at 1 kHz under ``limits``, or None."""
     points = np.zeros(len(q), SETPOINT_DTYPE)  # the fields the check reads (from_joint_samples' poses
@@ -207,7 +207,7 @@ def run_rollout(request: RolloutRequest) -> RolloutResult:
     info["refused"]. Exploration noise can push a rollout there; the search then learns
     from a zero, as it would on the robot."""
     try:
-        refusal = limits_refusal(joint_trajectory(request))
+        refusal = joint_limits_refusal(joint_trajectory(request))
         if refusal is not None:
             return RolloutResult(0.0, False, {"refused": refusal})
         trace, result = simulate(request)

@@ -219,15 +219,15 @@ def test_the_demonstrations_pass_the_links_own_check_with_a_margin(task, paramet
     # the same check (drivers/fri/joint_safety.py) a target rollout passes before it moves on the robot
     import dataclasses
 
-    from appliance.trials.skill_tasks import LWR_LIMITS, joint_trajectory, limits_refusal
+    from appliance.trials.skill_tasks import LWR_LIMITS, joint_trajectory, joint_limits_refusal
     from drivers.fri.safety import LWR_JOINT_NAMES
 
     q = joint_trajectory(RolloutRequest(task, demonstration_dmp(task).weights, parameter, 1, 0))
     margin = dataclasses.replace(
         LWR_LIMITS, max_joint_speed_deg_s=tuple(DEMONSTRATION_MARGIN * v for v in LWR_LIMITS.max_joint_speed_deg_s),
         max_joint_acceleration_deg_s2=tuple(DEMONSTRATION_MARGIN * v for v in LWR_LIMITS.max_joint_acceleration_deg_s2))
-    assert limits_refusal(q, margin) is None
-    assert limits_refusal(q) is None
+    assert joint_limits_refusal(q, margin) is None
+    assert joint_limits_refusal(q) is None
     speeds = _peak_speeds_deg_s(q)
     print(task, "peak axis speeds:", ", ".join(f"{n} {v:.0f}/{limit:g}" for n, v, limit in
                                              zip(LWR_JOINT_NAMES, speeds, LWR_LIMITS.max_joint_speed_deg_s) if v > 0))
@@ -237,7 +237,7 @@ def test_the_demonstrations_pass_the_links_own_check_with_a_margin(task, paramet
 @pytest.mark.parametrize("task, seed", [("ball-in-a-cup", 1), ("basketball", 1)])
 def test_the_power_optimised_initial_policy_succeeds_and_passes_the_links_check(task, seed):
     from appliance.learning.incremental import power_search
-    from appliance.trials.skill_tasks import definition, joint_trajectory, limits_refusal
+    from appliance.trials.skill_tasks import definition, joint_trajectory, joint_limits_refusal
     from appliance.trials.trial_runner import initial_exploration
 
     d, dmp = definition(task), demonstration_dmp(task)
@@ -246,7 +246,7 @@ def test_the_power_optimised_initial_policy_succeeds_and_passes_the_links_check(
     assert result.success
     weights = np.asarray(result.weights).reshape(dmp.weights.shape)
     q = joint_trajectory(RolloutRequest(task, weights, d.start_parameter, 1, 0))
-    assert limits_refusal(q) is None
+    assert joint_limits_refusal(q) is None
     print(task, f"initial policy after {result.rollouts} rollouts, peak speed / limit:",
           np.round(_peak_speeds_deg_s(q) / _lwr_speeds(), 2))
 
@@ -257,14 +257,26 @@ def _lwr_speeds() -> np.ndarray:
 
 
 def test_a_rollout_beyond_the_lwrs_axis_limits_is_refused_in_process_as_on_the_robot():
-    from appliance.trials.skill_tasks import joint_trajectory, limits_refusal
+    from appliance.trials.skill_tasks import joint_trajectory, joint_limits_refusal
 
     request = RolloutRequest("ball-in-a-cup", demonstration_dmp("ball-in-a-cup").weights * 1.6, 37.0, 1, 0)
     result = run_batch([request])[0]
     assert result.reward == 0.0 and not result.success
     assert result.info["refused"].startswith("motion refused: trajectory rejected: ")
     assert "limit" in result.info["refused"] and "deg" in result.info["refused"]
-    assert result.info["refused"] == limits_refusal(joint_trajectory(request))   # the robot's words
+    assert result.info["refused"] == joint_limits_refusal(joint_trajectory(request))   # the robot's words
     fast_throw = demonstration_dmp("basketball").weights * 2.0
     refused = run_batch([RolloutRequest("basketball", fast_throw, 180.0, 1, 0)])[0].info["refused"]
     assert "max joint speed A2" in refused and "limit 110 deg/s" in refused
+
+
+def test_the_trial_command_warns_only_when_the_configured_limits_refuse_the_demonstration():
+    import dataclasses
+
+    from appliance.trials.robot_rollout import limits_refusal
+    from appliance.trials.skill_tasks import LWR_LIMITS
+
+    assert limits_refusal("ball-in-a-cup", LWR_LIMITS) == "" and limits_refusal("basketball", LWR_LIMITS) == ""
+    slower = dataclasses.replace(LWR_LIMITS, max_joint_speed_deg_s=(110.0, 60.0, 128.0, 128.0, 204.0, 184.0, 184.0))
+    warning = limits_refusal("basketball", slower)
+    assert "refuse the basketball demonstration" in warning and "max joint speed A2" in warning
