@@ -29,7 +29,7 @@ Progress = Callable[[str], None]
 #: policy: covariance kappa var(w_d) R^-1 (normalised, LEARNING.md 2). The pumping swing's
 #: catch comes late, where the DMP's phase has decayed to 2 %, so its weights' variance is
 #: large: 5 % of it sent 34 of 40 rollouts beyond the LWR's axis ranges or speeds (refused);
-#: 1 % reaches a success within 40 rollouts at most seeds. The throw converges with 5 % in 3-8.
+#: 1 % reaches a success within 40 rollouts at 6 of 7 seeds. The throw succeeds with 5 % in 6-14.
 INITIAL_EXPLORATION_KAPPA = {"ball-in-a-cup": 0.01, "basketball": 0.05}
 
 

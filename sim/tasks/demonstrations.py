@@ -72,11 +72,11 @@ def _trapezoid_move(t: np.ndarray, start_s: float, delta: float, speed: float, a
 
 def basketball_throw(dt_s: float = 0.001) -> tuple[np.ndarray, np.ndarray]:
     """(times (T,) s, joint angles of A2, E1, A5 (T, 3) rad): a catapult throw from the home
-    pose - from 0.3 s A2 swings 1.2 rad forward at 75 deg/s (ramps of 800 deg/s^2), and A5
-    flicks the holder 0.8 rad forward at 120 deg/s (ramps of 3000 deg/s^2) from 0.75 s; E1
-    holds. Peak axis speeds: A2 68 %, A5 65 % of the LWR's 110 and 184 deg/s."""
+    pose - from 0.3 s A2 swings 0.9 rad forward at 60 deg/s (ramps of 800 deg/s^2), and A5
+    flicks the holder 0.6 rad forward at 90 deg/s (ramps of 3000 deg/s^2) from 0.75 s; E1
+    holds. The fitted DMP's peak axis speeds: A2 55 %, A5 51 % of the LWR's 110 and 184 deg/s."""
     t = np.arange(0.0, THROW_DURATION_S + dt_s / 2, dt_s)
     q0 = basketball.HOME_Q_RAD[list(basketball.MOVED_JOINTS)]
-    a2 = q0[0] + _trapezoid_move(t, 0.3, -1.2, np.deg2rad(75.0), np.deg2rad(800.0))
-    a5 = q0[2] + _trapezoid_move(t, 0.75, -0.8, np.deg2rad(120.0), np.deg2rad(3000.0))
+    a2 = q0[0] + _trapezoid_move(t, 0.3, -0.9, np.deg2rad(60.0), np.deg2rad(800.0))
+    a5 = q0[2] + _trapezoid_move(t, 0.75, -0.6, np.deg2rad(90.0), np.deg2rad(3000.0))
     return t, np.column_stack([a2, np.full_like(t, q0[1]), a5])

@@ -107,7 +107,7 @@ def test_the_string_never_stretches_more_than_one_percent_and_goes_slack(length_
 def test_a_thrown_ball_lands_measurably_shorter_in_dense_air():
     w = demonstration_dmp("basketball").weights
     landing = {env: simulate(RolloutRequest("basketball", w, 180.0, env, 0))[1].info["crossing_x_m"] for env in (1, 5)}
-    assert landing[1] - landing[5] > 0.10        # 7.0 vs 1.2 kg/m^3: > 10 cm shorter (measured ~35 cm)
+    assert landing[1] - landing[5] > 0.10        # 7.0 vs 1.2 kg/m^3: > 10 cm shorter (measured ~30 cm)
     no_air = basketball.BasketballPhysics(density_kg_m3=0.0)
     vacuum = no_air.score(no_air.simulate(_throw_path(), 1.8)).info["crossing_x_m"]
     assert vacuum > landing[1]                   # even ordinary air shortens the throw

@@ -52,9 +52,9 @@ def test_the_ball_in_the_cup_on_a_recorded_arm_motion_retraces_the_in_process_ro
 def test_the_thrown_ball_on_a_recorded_arm_motion_flies_as_in_process():
     # The thrown ball rides the holder through a stiff contact, where MuJoCo's iterative solver
     # (warm-started from a different history here) leaves a fraction of a millimetre while the arm
-    # swings (measured 0.65 mm at 1.0 s), 1.8 mm at the release (1.1 s: the 50 cm holder's throw
-    # rides longer than the earlier short one's, then 0.22 mm at 0.6 s), 9 mm at most over the
-    # flight; the rim crossing 4.6 mm apart, the reward 0.012.
+    # swings (measured 0.48 mm at 1.0 s), 1.6 mm at 1.2 s (the 70 cm holder's throw rides longer
+    # than the earlier short one's: 0.22 mm at its release at 0.6 s), 12 mm at most over the
+    # flight; the rim crossing 3.5 mm apart, the reward 0.009.
     trace, score, error_m, result = _retrace("basketball", 180.0, 1)
     assert error_m[:1000].max() < 1.5e-3 and error_m.max() < 15e-3
     assert result["info"]["crossing_x_m"] == pytest.approx(score.info["crossing_x_m"], abs=10e-3)
