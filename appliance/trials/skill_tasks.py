@@ -28,10 +28,10 @@ import numpy as np
 
 from appliance.errors import UserError
 from appliance.learning import DMP, Outcome, fit_dmp
-from sim.tasks import ball_in_cup, basketball, demonstrations
 from drivers.fri.joint_safety import check_joint_trajectory
 from drivers.fri.safety import SafetyLimits, TrajectoryRejected
 from drivers.types import SETPOINT_DTYPE
+from sim.tasks import ball_in_cup, basketball, demonstrations
 from sim.tasks.scene import JOINT_MAX_SPEED_RAD_S, SceneError
 
 N_KERNELS = 20
@@ -169,8 +169,9 @@ def joint_trajectory(request: RolloutRequest) -> np.ndarray:
 def joint_limits_refusal(q: np.ndarray, limits: SafetyLimits = LWR_LIMITS, flange_to_tcp=None) -> str | None:
     """Why the link's own check (drivers/fri/joint_safety.py) refuses joint trajectory q (T, 7)
     rad at 1 kHz under ``limits``, or None."""
-    points = np.zeros(len(q), SETPOINT_DTYPE)  # the fields the check reads (from_joint_samples' poses
-    points["t_s"] = np.arange(len(q)) * CONTROL_PERIOD_S  # are for plots: 5 ms a rollout saved)
+    # only the fields the check reads: from_joint_samples' flange poses are for plots (5 ms a rollout)
+    points = np.zeros(len(q), SETPOINT_DTYPE)
+    points["t_s"] = np.arange(len(q)) * CONTROL_PERIOD_S
     points["jnt_pos"] = q
     try:
         check_joint_trajectory(points, limits, flange_to_tcp=flange_to_tcp)
