@@ -133,6 +133,7 @@ def test_a_short_transfer_trial_with_target_emulator_stores_every_target_rollout
           f"{rollouts.executed_s:.1f} s on the emulator")
 
 
+@pytest.mark.slow  # about 48 s: its target rollouts run on the emulator; the run_trial test above covers the path
 def test_the_panel_service_runs_target_emulator_rollouts_on_its_appliance(app, tmp_path):
     service = TrialService(tmp_path, app=app)
     service.start("transfer", TASK, {"grid_range": (36, 37), "target": "emulator", "source_environment": 2,

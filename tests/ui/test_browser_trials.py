@@ -80,8 +80,8 @@ def test_a_trial_starts_pauses_resumes_and_finishes_from_the_trials_tab(robot, p
 def test_robot_target_rollouts_are_judged_in_the_outcome_dialog(robot, panel_factory, browser_context_factory,
                                                                 monkeypatch):
     # The service without the appliance: the operator runs each target rollout and judges it. (With
-    # the appliance the service executes them itself, and these swings, beyond the LWR's axis
-    # speeds, are refused before any dialog: tests/trials_emulator/test_transfer_on_emulator.py.)
+    # the appliance the service executes them itself, through the checked joint stream:
+    # tests/trials_emulator/test_transfer_on_emulator.py.)
     from appliance.trials.trial_service import TrialService
 
     monkeypatch.setattr(robot, "_trials", TrialService(robot.data_dir), raising=False)
