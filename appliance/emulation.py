@@ -15,6 +15,9 @@ import numpy as np
 
 from appliance.errors import UserError
 
+#: The draggable hand's damping (N s/m): the most a push of F newtons drives the arm is F / this.
+HAND_DAMPING_N_S_M = 250.0
+
 
 def configured(config) -> bool:
     """True when ``config`` (appliance.config.Config) runs the appliance on the emulator."""
@@ -32,6 +35,7 @@ class Emulation:
         # (LinkClient.answered_krc_seq); every control request carries it, so the emulator serves
         # it after that answer whichever socket it read first (sim/control.py, after_seq).
         self.observed_seq = None
+        self._hand_grip = None  # the draggable hand's hold on the plane's orientation (3x3), None when let go
 
     def start(self, remote: tuple[str, int], timeout_s: float) -> "Emulation":
         """Start the emulated KRC sending to ``remote`` (the link's address); UserError when it cannot."""
@@ -91,18 +95,35 @@ class Emulation:
         return EmulatorControl(*self.process.control_address, timeout_s=5.0, after_seq=self.observed_seq)
 
     def push_hand(self, app, force_n) -> None:
-        """The panel's draggable hand: push the plate's handle (teach mode only)."""
+        """The panel's draggable hand: push the plate's handle with ``force_n`` (N, world frame;
+        teach mode only; zero lets go). The push goes through the emulated person's hand
+        (sim/emulated_hand.py ``hand_set``): a hand, not a bare force on a free arm. It damps the
+        motion it drives with ``HAND_DAMPING_N_S_M``, so the arm runs at most |force| / damping
+        (0.16 m/s at the panel's 40 N, inside T1's 250 mm/s), and it holds the plane's orientation
+        from when it took hold. A bare force accelerated the gravity-compensated arm for as long as
+        the mouse was held (12 N for 1 s: 16 cm and 55 degrees), and the next demonstration's wrist
+        then turned axis 7 faster than an LWR can, which the link drops as implausible."""
         from drivers.types import LinkMode
 
         control = self.control()
         force = np.asarray(force_n, dtype=float)
+        if force.shape != (3,) or not np.all(np.isfinite(force)):
+            raise UserError("the hand's push needs 3 finite numbers (N)")
         if np.linalg.norm(force) < 1e-6:
-            control.clear_push()
+            self._let_go(control)
             return
         if app.client.status().mode != LinkMode.TEACH:
-            control.clear_push()
+            self._let_go(control)
             raise UserError("the hand pushes the arm in teach mode only: switch to Teach first")
-        control.push("handle", force.tolist(), [0.0, 0.0, 0.0])
+        if self._hand_grip is None:  # taking hold: keep the plane turned as it is now
+            tcp = np.asarray(control.call("hand_state")["tcp_pose"], dtype=float)
+            self._hand_grip = tcp[:3, :3].tolist()
+        control.call("hand_set", position_m=[0.0, 0.0, 0.0], stiffness_n_m=[0.0, 0.0, 0.0],
+                     damping_n_s_m=[HAND_DAMPING_N_S_M] * 3, force_n=force.tolist(), orientation=self._hand_grip)
+
+    def _let_go(self, control) -> None:
+        self._hand_grip = None
+        control.call("hand_set", release=True)
 
     def run_scripted_demonstrator(self, app, board: str, progress=None, *, seed: int = 0, name: str = "",
                                   task: str = "planing"):
