@@ -48,7 +48,15 @@ from typing import Callable
 
 import numpy as np
 
-from sim.emulated_hand import STROKE_STIFFNESS_N_M, EmulatedHand, HandCommandError, knob_share, minimum_jerk
+from sim.emulated_hand import (
+    STROKE_STIFFNESS_N_M,
+    TURN_SPEED_RAD_S,
+    EmulatedHand,
+    HandCommandError,
+    knob_share,
+    minimum_jerk,
+    rotation_vector,
+)
 from sim.planing import demo_spec, preset
 from sim.planing_emulation import PlaningControl
 
@@ -62,6 +70,7 @@ LIFT_HEIGHT_M = 0.05
 LIFT_S = 0.5
 CARRY_SPEED_M_S = 0.2
 DEMONSTRATION_POLL_S = 0.01  # how often (wall clock) the planner looks at the hand while it waits
+TURN_FROM_RAD = 0.05  # a plane turned further than this from level is turned back during the carry
 
 
 class DemonstratorError(RuntimeError):
@@ -140,9 +149,11 @@ class ScriptedDemonstrator:
         finally:
             self._release()
 
-    def plan(self, board_state: dict, tcp_m: np.ndarray) -> dict:
-        """The ``hand_programme`` request of the demonstration from the plane at ``tcp_m`` (m, world)
-        on the board of ``board_state`` (sim.planing_emulation board state)."""
+    def plan(self, board_state: dict, tcp_m: np.ndarray, tcp_rot: np.ndarray | None = None) -> dict:
+        """The ``hand_programme`` request of the demonstration from the plane at ``tcp_m`` (m, world),
+        turned as ``tcp_rot`` (3x3, world; None: level), on the board of ``board_state``
+        (sim.planing_emulation board state). A plane turned away from level is turned back while it
+        is carried, no faster than ``TURN_SPEED_RAD_S`` (the carry lasts as long as that takes)."""
         near_end = np.asarray(board_state["near_end_world_m"], dtype=float)
         along = np.asarray(board_state["along_axis"], dtype=float)
         up = np.asarray(board_state["up_axis"], dtype=float)
@@ -164,9 +175,17 @@ class ScriptedDemonstrator:
             return {"name": name, "kind": "move", "start": begin, "offset_m": _list(offset),
                     "stiffness_n_m": stiffness, "duration_s": duration}
 
+        turn_s = 0.0
+        if tcp_rot is not None:
+            angle = float(np.linalg.norm(rotation_vector(level @ np.asarray(tcp_rot, dtype=float).T)))
+            if angle > TURN_FROM_RAD:
+                turn_s = 1.875 * angle / TURN_SPEED_RAD_S  # minimum jerk: peak speed 1.875 x the mean
+        across_board = move("carry", above - raised, carry)
+        raise_s = max(0.3, 1.875 * float(np.linalg.norm(raised - here)) / CARRY_SPEED_M_S,
+                      turn_s - across_board["duration_s"])
         phases = [
-            move("carry", raised - here, carry, begin=_list(here)),
-            move("carry", above - raised, carry),
+            move("carry", raised - here, carry, duration_s=raise_s, begin=_list(here)),
+            across_board,
             move("set down", seat - above, carry, duration_s=SET_DOWN_S),
             {"name": "settle", "kind": "hold", "stiffness_n_m": stroke, "press_n": 1.0, "duration_s": SETTLE_S},
             {"name": "stroke", "kind": "stroke", "start": _list(start), "offset_m": _list(travel * along),
@@ -176,13 +195,13 @@ class ScriptedDemonstrator:
             move("lift", LIFT_HEIGHT_M * up, carry, duration_s=LIFT_S, begin="tcp"),
             {"name": "lift", "kind": "hold", "stiffness_n_m": carry, "duration_s": SETTLE_S},
         ]
-        return {"orientation": level.tolist(), "up": _list(up), "along": _list(along), "phases": phases}
+        return {"orientation": level.tolist(), "turn_s": turn_s, "up": _list(up), "along": _list(along), "phases": phases}
 
     def _demonstrate(self, report, deadline: float) -> dict:
         board = (self.planing.begin(self.board, self.board_seed) if self.cut
                  else self.planing.board_state(self.board, self.board_seed))
-        here = np.asarray(self.control.call("hand_state")["tcp_pose"], dtype=float)[:3, 3]
-        request = self.plan(board, here)
+        pose = np.asarray(self.control.call("hand_state")["tcp_pose"], dtype=float)
+        request = self.plan(board, pose[:3, 3], pose[:3, :3])
         reply = self.control.call("hand_programme", **request)
         state = reply["programme"]
         stroke = next(p for p in state["phases"] if p["name"] == "stroke")

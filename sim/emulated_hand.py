@@ -25,6 +25,9 @@ MAX_LAG_PUSH_N = 150.0  # the most the planner adds for a lagging plane
 MAX_INTEGRATION_STEP_S = 0.02  # a late update does not count as a long lag
 MAX_TORQUE_NM = 30.0
 PLANNER_PERIOD_S = 0.005  # the person's slow loop (the lag integral) runs this often, in simulated time
+#: The fastest a person turns the plane (rad/s, the peak of a minimum-jerk turn). A step of the wrist's
+#: reference instead (30 Nm on axis 7's small inertia) turned axis 7 faster than an LWR can (3.2 rad/s).
+TURN_SPEED_RAD_S = 1.0
 PHASE_KINDS = ("move", "hold", "stroke")
 
 
@@ -47,7 +50,7 @@ def knob_share(u: float, shift: float = 0.0) -> float:
 # ----- inside the emulator: the hand's impedance ------------------------------------------
 
 
-def _rotation_vector(rot: np.ndarray) -> np.ndarray:
+def rotation_vector(rot: np.ndarray) -> np.ndarray:
     """Rotation vector of a 3x3 rotation matrix."""
     cos_angle = min(max((rot[0, 0] + rot[1, 1] + rot[2, 2] - 1.0) / 2.0, -1.0), 1.0)
     angle = math.acos(cos_angle)
@@ -55,6 +58,16 @@ def _rotation_vector(rot: np.ndarray) -> np.ndarray:
     if angle < 1e-6:
         return 0.5 * axis
     return axis * (angle / (2.0 * math.sin(angle)))
+
+
+def _rotation_matrix(rotvec: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a rotation vector (Rodrigues)."""
+    angle = float(np.linalg.norm(rotvec))
+    if angle < 1e-12:
+        return np.eye(3)
+    x, y, z = rotvec / angle
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
 
 
 @dataclass
@@ -117,6 +130,10 @@ class EmulatedHand:
         self._t_prev = None
         self._zero3 = np.zeros(3)
         self._phases: list[_Phase] = []
+        self._turn_s = 0.0  # a programme's turn to its orientation (s; 0: none), from _rot_from by _turn
+        self._turn_begin_s = 0.0
+        self._rot_from = np.eye(3)
+        self._turn = np.zeros(3)
         self._phase_index = 0
         self._phase_start = np.zeros(3)
         self._phase_end = np.zeros(3)
@@ -157,12 +174,17 @@ class EmulatedHand:
 
     def run_programme(self, req: dict) -> dict:
         """Take a whole programme (a ``hand_programme`` request) beginning at this cycle:
-        ``{"orientation": 3x3, "up": [3], "along": [3], "phases": [{"name", "kind": "move" | "hold"
+        ``{"orientation": 3x3, "turn_s", "up": [3], "along": [3], "phases": [{"name", "kind": "move" | "hold"
         | "stroke", "duration_s", "start": [3] | "previous" | "tcp", "offset_m": [3] (move, stroke),
         "stiffness_n_m": [3], "press_n" (move, hold), "peak_n", "handover_shift", "wobble_amplitude",
-        "wobble_phase" (stroke)}, ...]}``; returns the programme's state (with the phases' times)."""
+        "wobble_phase" (stroke)}, ...]}``; returns the programme's state (with the phases' times).
+        ``turn_s`` (default 0: at once): the hand turns the plane from where it is to ``orientation``
+        in this many seconds, along a minimum-jerk path."""
         try:
             rot = _rotation(req.get("orientation", np.eye(3)))
+            turn_s = float(req.get("turn_s", 0.0))
+            if not (math.isfinite(turn_s) and turn_s >= 0.0):
+                raise HandCommandError("hand_programme needs turn_s >= 0")
             up = _unit(_vec3(req, "up", (0.0, 0.0, 1.0)), "up")
             along = _unit(_vec3(req, "along", (1.0, 0.0, 0.0)), "along")
             specs = req.get("phases")
@@ -181,6 +203,10 @@ class EmulatedHand:
         if isinstance(phases[0].start, str) and phases[0].start == "previous":
             phases[0].start = "tcp"
         self._rot_ref, self._up, self._along = rot, up, along
+        self._turn_s, self._turn_begin_s = turn_s, float(self.physics.data.time)
+        if turn_s > 0.0:
+            self._rot_from = self._tcp_rot.reshape(3, 3).copy()
+            self._turn = rotation_vector(rot @ self._rot_from.T)
         self._phases = phases
         self._phase_index = -1
         self._phase_end[:] = self._tcp
@@ -278,7 +304,7 @@ class EmulatedHand:
         else:
             dt = t - self._t_prev
             v = (p - self._p_prev) / dt
-            omega = _rotation_vector(rot @ self._rot_prev.T) / dt
+            omega = rotation_vector(rot @ self._rot_prev.T) / dt
         self._t_prev = t
         self._p_prev[:] = p
         self._rot_prev[:] = rot
@@ -295,7 +321,11 @@ class EmulatedHand:
         if norm > MAX_PUSH_N:
             force *= MAX_PUSH_N / norm
         kr, dr = self._wrist
-        torque = kr * _rotation_vector(self._rot_ref @ rot.T) - dr * omega
+        rot_ref = self._rot_ref
+        if self._turn_s > 0.0 and t < self._turn_begin_s + self._turn_s:
+            turned, _ = minimum_jerk((t - self._turn_begin_s) / self._turn_s)
+            rot_ref = _rotation_matrix(turned * self._turn) @ self._rot_from
+        torque = kr * rotation_vector(rot_ref @ rot.T) - dr * omega
         tnorm = float(np.sqrt(torque @ torque))
         if tnorm > MAX_TORQUE_NM:
             torque *= MAX_TORQUE_NM / tnorm

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from sim.demonstrator import EmulatedHand, HandCommandError, HumanVariation, ScriptedDemonstrator, knob_share
+from sim.emulated_hand import rotation_vector
 from sim.planing import demo_spec
 from tests.support.physics_bench import PhysicsBench
 
@@ -96,4 +97,37 @@ def test_bad_hand_commands_are_refused():
         hand.run_programme({"phases": [{**move, "kind": "stroke"}]})
     with pytest.raises(HandCommandError, match="'up' must not be zero"):
         hand.run_programme({"phases": [move], "up": [0, 0, 0]})
+    with pytest.raises(HandCommandError, match="turn_s >= 0"):
+        hand.run_programme({"phases": [move], "turn_s": -1.0})
     assert not hand.engaged
+
+
+class JointSpeedBench(PhysicsBench):
+    """The bench, keeping the fastest each joint turned (rad/s) between two steps."""
+
+    def __init__(self):
+        super().__init__()
+        self.peak_joint_speed = np.zeros(7)
+
+    def step(self, count: int = 1) -> None:
+        for _ in range(count):
+            before = self.physics.q_rad
+            super().step()
+            np.maximum(self.peak_joint_speed, np.abs(self.physics.q_rad - before) / 0.001, out=self.peak_joint_speed)
+
+
+def test_a_plane_turned_away_from_level_is_turned_back_no_faster_than_the_arm_can_turn():
+    """A demonstration that starts with the plane turned 55 degrees about axis 7 (as a hand left it):
+    the person turns it back while carrying it. A step of the wrist's reference turned axis 7 at
+    about twice its rated speed, which the link drops as implausible (in lockstep: a lost link)."""
+    from drivers.fri.safety import LWR_JOINT_SPEED_RAD_S
+
+    bench = JointSpeedBench()
+    q = bench.physics.home_q_rad()
+    q[6] += np.radians(55.0)
+    bench.physics.reset(q)
+    summary = ScriptedDemonstrator(bench, "B", seed=1, wait_for_s=bench.run_for_s).run()
+    assert np.all(bench.peak_joint_speed < LWR_JOINT_SPEED_RAD_S), bench.peak_joint_speed / LWR_JOINT_SPEED_RAD_S
+    assert summary["stroke"]["chips_mass_g"] > 0.1  # turned back in time for the stroke
+    level = np.asarray(ScriptedDemonstrator(bench, "B").plan(bench.planing.board_state("B", 0), np.zeros(3))["orientation"])
+    assert np.degrees(np.linalg.norm(rotation_vector(level @ bench.physics.tcp_pose()[:3, :3].T))) < 3.0
