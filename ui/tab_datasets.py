@@ -42,10 +42,17 @@ def build_datasets_tab(ctx: ClientContext, tab) -> None:
         holder = gui.add_folder("Episodes to export", order=0.0)  # the checklist is rebuilt inside it
         refresh = gui.add_button("Refresh episodes")
         fmt = gui.add_dropdown("Format", FORMATS, initial_value="lerobot")
+        chosen = gui.add_markdown("")  # what Export takes, as the appliance has it
         export = gui.add_button("Export")
         progress = gui.add_progress_bar(0.0, visible=False)
         result = gui.add_markdown("")
         download = gui.add_button("Download export", disabled=True)
+
+    def show_chosen(_event=None) -> None:
+        checks = state["checks"]
+        text = f"{sum(check.value for check in checks.values())} of {len(checks)} episode(s) chosen"
+        if chosen.content != text:
+            chosen.content = text
 
     def refresh_choices() -> None:
         episodes = api.episodes()
@@ -64,9 +71,11 @@ def build_datasets_tab(ctx: ClientContext, tab) -> None:
             for e in episodes:
                 checks[e.episode_id] = gui.add_checkbox(check_label(e), ticked.get(e.episode_id, not e.flags),
                                                          hint="; ".join(e.flags) or None)
+                checks[e.episode_id].on_update(show_chosen)
             if not episodes:
                 gui.add_markdown("_nothing recorded yet_")
         state["checks"], state["listed"] = checks, listed
+        show_chosen()
 
     def run_export() -> None:
         ids = [eid for eid, check in state["checks"].items() if check.value]

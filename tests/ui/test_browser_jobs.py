@@ -19,11 +19,7 @@ import pyarrow.parquet as pq
 import pytest
 
 # Minutes of browser work: run first on the two workers of make test (early, tests/conftest.py).
-# Still in make soak (slow) until the open failure is fixed: in 3 of 3 runs at load 5-20 the link
-# was lost for ~1 s again and again from the second scripted demonstration on (the interrupted one,
-# test 4; "implausible" measurements 3 -> 112), so that demonstration and then stroke 1 aborted.
-# The same two demonstrations through the appliance API alone do not lose the link.
-pytestmark = [pytest.mark.early, pytest.mark.slow]
+pytestmark = pytest.mark.early
 
 from tests.support.browser import (
     button,
@@ -475,6 +471,8 @@ def test_export_in_each_format_downloads_a_dataset_that_loads(rig, app, tmp_path
             click(page.locator("label").filter(has_text=re.compile(f"^{re.escape(label)}$")).first)
             assert wait_until(lambda label=label: not checkbox(page, label).is_checked(), 60.0), label
     assert checkbox(page, mine).is_checked()
+    # the count comes from the appliance's side: a tick sent after the click on Export would be missed
+    wait_text(page, f"1 of {len(listed)} episode(s) chosen", 120_000)
     frames = {}
     for fmt in ("lerobot", "hdf5", "csv"):
         choose(page, "Format", fmt)
@@ -558,7 +556,9 @@ def test_closing_the_controlling_browser_in_teach_mode_holds_the_robot(rig, app)
     assert wait_until(lambda: app.link_status().mode == "teach", 60.0)
     page.close()
     assert wait_until(lambda: app.link_status().mode == "hold", 60.0)
-    assert panel.held_on_disconnect == held + 1 and panel.arbiter.owner is None
+    # counted once the hold returned (ui/panel.py _disconnect): the mode may read "hold" a moment before
+    assert wait_until(lambda: panel.held_on_disconnect == held + 1, 10.0), panel.held_on_disconnect
+    assert panel.arbiter.owner is None
 
 
 def test_stopping_tells_every_browser_and_leaves_no_traceback(rig, caplog):
