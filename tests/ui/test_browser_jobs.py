@@ -135,6 +135,11 @@ def app(rig):
     return a
 
 
+def logged(page, text: str, timeout_s: float = 60.0) -> bool:
+    """``text`` appears in the page's event log (the appliance's events reach every browser a moment later)."""
+    return wait_until(lambda: text in event_log_text(page), timeout_s)
+
+
 def has_control(page) -> bool:
     return button(page, "Release control").count() > 0 and button(page, "Release control").first.is_visible()
 
@@ -230,7 +235,7 @@ def test_scripted_demonstration_is_recorded_under_its_name_replayed_as_a_replay(
     shot(page, "replay")
     press(page, "Stop replay")
     assert wait_until(lambda: page.get_by_text("REPLAY of episode").count() == 0, 60.0)  # live again
-    assert "saved episode" in event_log_text(page)
+    assert logged(page, "saved episode")
 
 
 HAND_OFFSET_M = (0.0, -0.6, 0.2)
@@ -319,7 +324,7 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_left_out_of_de
         wait_text(page, "the scripted demonstration failed", 120_000)
         failed = next(e for e in app.episodes("demonstration") if e.name == "interrupted")
         assert failed.flags, failed
-        assert "flagged" in event_log_text(page)
+        assert logged(page, "flagged")
         assert page.get_by_text("scripted demonstrator running").count() == 0
         shot(page, "failed_demonstration")
 
@@ -330,7 +335,7 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_left_out_of_de
         assert wait_until(lambda: all(e.episode_id != failed.episode_id for e in app.episodes()), 60.0)
         assert wait_until(lambda: page.get_by_role("cell", name="interrupted", exact=True).count() == 0, 60.0)
         assert Path(failed.path).exists()
-        assert f"deleted episode {failed.episode_id}" in event_log_text(page)
+        assert logged(page, f"deleted episode {failed.episode_id}")
     finally:
         if app.link_status().mode == "stopped":
             app.reset()
@@ -417,7 +422,7 @@ def test_three_strokes_with_the_chip_dialog_a_watcher_an_estop_and_a_handover(ri
         assert disabled(owner, name), name
     assert not disabled(owner, "Reset e-stop")
     shot(owner, "estop_banner")
-    assert "E-STOP" in event_log_text(watcher)
+    assert logged(watcher, "E-STOP")
     press(owner, "Reset e-stop")
     assert wait_until(lambda: owner.get_by_text("E-STOP latched at").count() == 0, 60.0)
     assert wait_enabled(owner, "Teach", timeout_s=60.0)
