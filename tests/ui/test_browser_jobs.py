@@ -19,11 +19,7 @@ import pyarrow.parquet as pq
 import pytest
 
 # Minutes of browser work: run first on the two workers of make test (early, tests/conftest.py).
-# Still in make soak (slow) until the open failure is fixed: in 3 of 3 runs at load 5-20 the link
-# was lost for ~1 s again and again from the second scripted demonstration on (the interrupted one,
-# test 4; "implausible" measurements 3 -> 112), so that demonstration and then stroke 1 aborted.
-# The same two demonstrations through the appliance API alone do not lose the link.
-pytestmark = [pytest.mark.early, pytest.mark.slow]
+pytestmark = pytest.mark.early
 
 from tests.support.browser import (
     button,
@@ -139,6 +135,11 @@ def app(rig):
     return a
 
 
+def logged(page, text: str, timeout_s: float = 60.0) -> bool:
+    """``text`` appears in the page's event log (the appliance's events reach every browser a moment later)."""
+    return wait_until(lambda: text in event_log_text(page), timeout_s)
+
+
 def has_control(page) -> bool:
     return button(page, "Release control").count() > 0 and button(page, "Release control").first.is_visible()
 
@@ -234,7 +235,7 @@ def test_scripted_demonstration_is_recorded_under_its_name_replayed_as_a_replay(
     shot(page, "replay")
     press(page, "Stop replay")
     assert wait_until(lambda: page.get_by_text("REPLAY of episode").count() == 0, 60.0)  # live again
-    assert "saved episode" in event_log_text(page)
+    assert logged(page, "saved episode")
 
 
 HAND_OFFSET_M = (0.0, -0.6, 0.2)
@@ -323,7 +324,7 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_left_out_of_de
         wait_text(page, "the scripted demonstration failed", 120_000)
         failed = next(e for e in app.episodes("demonstration") if e.name == "interrupted")
         assert failed.flags, failed
-        assert "flagged" in event_log_text(page)
+        assert logged(page, "flagged")
         assert page.get_by_text("scripted demonstrator running").count() == 0
         shot(page, "failed_demonstration")
 
@@ -334,7 +335,7 @@ def test_a_recording_that_is_not_in_teach_mode_is_flagged_at_once_left_out_of_de
         assert wait_until(lambda: all(e.episode_id != failed.episode_id for e in app.episodes()), 60.0)
         assert wait_until(lambda: page.get_by_role("cell", name="interrupted", exact=True).count() == 0, 60.0)
         assert Path(failed.path).exists()
-        assert f"deleted episode {failed.episode_id}" in event_log_text(page)
+        assert logged(page, f"deleted episode {failed.episode_id}")
     finally:
         if app.link_status().mode == "stopped":
             app.reset()
@@ -421,7 +422,7 @@ def test_three_strokes_with_the_chip_dialog_a_watcher_an_estop_and_a_handover(ri
         assert disabled(owner, name), name
     assert not disabled(owner, "Reset e-stop")
     shot(owner, "estop_banner")
-    assert "E-STOP" in event_log_text(watcher)
+    assert logged(watcher, "E-STOP")
     press(owner, "Reset e-stop")
     assert wait_until(lambda: owner.get_by_text("E-STOP latched at").count() == 0, 60.0)
     assert wait_enabled(owner, "Teach", timeout_s=60.0)
@@ -475,6 +476,8 @@ def test_export_in_each_format_downloads_a_dataset_that_loads(rig, app, tmp_path
             click(page.locator("label").filter(has_text=re.compile(f"^{re.escape(label)}$")).first)
             assert wait_until(lambda label=label: not checkbox(page, label).is_checked(), 60.0), label
     assert checkbox(page, mine).is_checked()
+    # the count comes from the appliance's side: a tick sent after the click on Export would be missed
+    wait_text(page, f"1 of {len(listed)} episode(s) chosen", 120_000)
     frames = {}
     for fmt in ("lerobot", "hdf5", "csv"):
         choose(page, "Format", fmt)
@@ -558,7 +561,9 @@ def test_closing_the_controlling_browser_in_teach_mode_holds_the_robot(rig, app)
     assert wait_until(lambda: app.link_status().mode == "teach", 60.0)
     page.close()
     assert wait_until(lambda: app.link_status().mode == "hold", 60.0)
-    assert panel.held_on_disconnect == held + 1 and panel.arbiter.owner is None
+    # counted once the hold returned (ui/panel.py _disconnect): the mode may read "hold" a moment before
+    assert wait_until(lambda: panel.held_on_disconnect == held + 1, 10.0), panel.held_on_disconnect
+    assert panel.arbiter.owner is None
 
 
 def test_stopping_tells_every_browser_and_leaves_no_traceback(rig, caplog):
