@@ -18,8 +18,9 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-# Minutes of browser work: run first on the two workers of make test (early, tests/conftest.py).
-pytestmark = pytest.mark.early
+# Minutes of browser work (about 8 minutes of one worker in a quiet full run): in make soak, not
+# make test, which it took from 11 to 14.5 minutes on 2 cores; started first there (early).
+pytestmark = [pytest.mark.early, pytest.mark.slow]
 
 from tests.support.browser import (
     button,
