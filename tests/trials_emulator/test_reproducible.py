@@ -46,7 +46,7 @@ def free_ports_toml(tmp_path):
     return path
 
 
-@pytest.mark.slow  # 234 s on the quiet 2-core host: over the default suite's budget until the lockstep path is faster (issue 16)
+@pytest.mark.early  # minutes (two 15-stroke sessions): started first on the two workers (tests/conftest.py)
 def test_the_same_lockstep_session_twice_one_under_a_cpu_burner_gives_identical_weights(tmp_path, free_ports_toml):
     quiet = improve(tmp_path / "quiet", free_ports_toml)
     assert quiet.returncode == 0, quiet.stderr[-3000:]
