@@ -176,11 +176,13 @@ def test_link_loss_is_reported_and_recovery_resumes_in_hold_at_the_new_pose(make
     _commanding(bench)
     points = trajectory([frame(x=0.5 + 0.0001 * i) for i in range(800)])
     assert bench.link.start_trajectory(1, _load(bench, points), len(points)) == ControlResult.OK
-    bench.run(3)
-    t0 = time.monotonic()
+    bench.run(2)
+    t0 = time.monotonic()  # before the last measurement is sent: the timeout counts from its arrival
+    bench.cycle()
     while not bench.link.link_lost and time.monotonic() - t0 < 1.0:
         assert not bench.link.poll()  # nothing arrives
-    assert bench.link.link_lost and time.monotonic() - t0 >= 0.03
+    # 1 ms allowance: the arrival is the kernel's stamp, converted to the monotonic clock
+    assert bench.link.link_lost and time.monotonic() - t0 >= 0.03 - 0.001
     assert bench.link.trajectory_state == TrajectoryState.ABORTED_LINK_LOSS
     assert bench.link.stats.get(Counter.LINK_LOSSES) == 1
     bench.krc.track = False
