@@ -41,6 +41,9 @@ class RobotConfig:
 class EmulatorConfig:
     scene: str = "planing"
     lockstep: bool = False
+    # Lockstep at the robot's real speed (never faster than one cycle per cycle_ms): for the panel
+    # on a shared machine. Ignored while the appliance holds the lockstep clock (improve, trial).
+    paced: bool = False
     control_port: int = 0  # 0: any free loopback port
     black_box: bool = False  # `appliance emulator`: FRI, CAN and the balance only, no control channel
 

@@ -27,9 +27,11 @@ def configured(config) -> bool:
 class Emulation:
     """The emulator process of one appliance and its emulator-only conveniences."""
 
-    def __init__(self, config, lockstep: bool):
+    def __init__(self, config, lockstep: bool, paced: bool = False):
+        """``paced``: a lockstep emulator at the robot's real speed (sim/emulator/config.py)."""
         self.config = config
         self.lockstep = lockstep
+        self.paced = bool(paced and lockstep)
         self.process = None  # sim.emulator.EmulatorProcess
         # Lockstep with the clock held: the sendSeqCount of the last measurement the link answered
         # (LinkClient.answered_krc_seq); every control request carries it, so the emulator serves
@@ -45,7 +47,7 @@ class Emulation:
         try:
             self.process = EmulatorProcess(EmulatorConfig(
                 remote=remote, cycle_ms=config.robot.cycle_ms, scene=config.emulator.scene,
-                lockstep=self.lockstep, control_port=config.emulator.control_port,
+                lockstep=self.lockstep, lockstep_paced=self.paced, control_port=config.emulator.control_port,
                 ft_calibration=config.sensor.calibration)).start(timeout_s)
         except EmulatorError as exc:
             self.process = None

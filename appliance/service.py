@@ -67,7 +67,8 @@ class Appliance(RobotControl, FtCompensation, Recording, EpisodeLibrary, PanelSt
         self.lockstep = config.emulator.lockstep if lockstep is None else lockstep
         self.hold_clock = bool(hold_clock and self.lockstep and emulation.configured(config))
         self.rt_priority = rt_priority
-        self.emulation: Emulation | None = Emulation(config, self.lockstep) if emulation.configured(config) else None
+        paced = config.emulator.paced and not self.hold_clock
+        self.emulation: Emulation | None = Emulation(config, self.lockstep, paced) if emulation.configured(config) else None
         self.link: LinkProcess | None = None
         self.client: LinkClient | None = None
         self.store: SessionStore | None = None

@@ -29,6 +29,11 @@ class EmulatorConfig:
     # poll for the answer this long before sleeping in select(); 0: a shared host needs the core more
     # than the answer needs the microseconds a wake-up costs (bench/bench_emulator.py, CPU factor)
     lockstep_spin_s: float = 0.0
+    # Lockstep at the robot's own speed: measurement k+1 goes out no earlier than one cycle after
+    # measurement k (never dropped, never bunched to catch up more than a cycle). For interactive
+    # use (the panel on a shared machine): the arm moves at its real speed and the emulator and
+    # link cost a fraction of a core instead of running flat out on two.
+    lockstep_paced: bool = False
     control_port: int | None = DEFAULT_CONTROL_PORT  # None: no control channel; 0: any free
     ft_port: int | None = 0  # emulated ATI NETCANOEM behind socketcand on 127.0.0.1; None: no sensor
     ft_seed: int = 0  # the emulated sensor's noise
@@ -62,6 +67,8 @@ class EmulatorConfig:
             raise EmulatorError(f"the task environment (--env) must be 1-5, got {self.task_environment}")
         if not self.lockstep_timeout_s > 0:
             raise EmulatorError("lockstep timeout must be positive")
+        if self.lockstep_paced and not self.lockstep:
+            raise EmulatorError("lockstep_paced paces a lockstep emulator: set lockstep too")
         if not 0 <= self.lockstep_spin_s <= self.lockstep_timeout_s:
             raise EmulatorError("lockstep_spin_s must be 0..lockstep_timeout_s")
         if not 1.0 <= self.cycle_ms <= 100.0:

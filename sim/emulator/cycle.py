@@ -33,6 +33,8 @@ cutting model (its draws seeded per stroke) and the scale (one settled
 reading per load) do not depend on wall-clock time. Only with fault
 injection on (a lossy or delaying path) does a lockstep cycle end after
 ``lockstep_timeout_s`` without an answer (counted in ``lockstep_timeouts``).
+Paced lockstep (``lockstep_paced``, for interactive use) adds only a wait: a
+measurement never goes out before one cycle after the previous one.
 
 The loop is single-threaded: FRI commands, delayed datagrams of the fault
 paths and control-channel requests are all served from one select() between
@@ -269,11 +271,18 @@ class EmulatorCycle:
         # same however the processes are scheduled, and the two run in parallel.
         krc, spin = self.krc, self.config.lockstep_spin_s
         control, ft = self.control, self.ft_in_loop
+        paced, cycle = self.config.lockstep_paced, self.cycle_s
         wire = self._advance()
+        due = perf_counter()  # paced: when the next measurement may go out
         n = 0
         while n % _STOP_CHECK_EVERY != 0 or not stop():
             n += 1
             now = perf_counter()
+            if paced:
+                if now < due:
+                    time.sleep(due - now)  # the answer is in: nothing to serve until the send
+                    now = perf_counter()
+                due = max(due, now - cycle) + cycle  # behind: catch up by one cycle at most
             seq = krc.send_seq
             self._sent_sim_s = krc.sim_time_s
             self._ft_truth = self._ft_next  # a poll now belongs to the measurement going out

@@ -20,7 +20,7 @@ from drivers.fri.codec import (
 )
 from drivers.fri.handshake import KrlHandshake
 from sim.control import EmulatorControl, EmulatorControlError
-from sim.emulator import EmulatorConfig, EmulatorProcess
+from sim.emulator import EmulatorConfig, EmulatorError, EmulatorProcess
 from sim.emulator.cycle import LOCKSTEP_PROBE_S
 from sim.faults import FaultConfig
 from sim.krc import KrcConfig, KrcError
@@ -241,6 +241,27 @@ def test_lockstep_runs_faster_than_real_time(remote):
         assert np.all(np.diff([int(m["send_seq"]) for m in msrs]) % 65536 == 1)
     finally:
         emu.stop()
+
+
+def test_paced_lockstep_never_runs_ahead_of_the_wall_clock_and_loses_no_cycle(remote):
+    emu = start_emulator(remote, lockstep=True, lockstep_paced=True)
+    try:
+        remote.run_for(0.1)
+        first = remote.answer_one()
+        t0 = time.monotonic()
+        msrs = remote.run_for(0.5)
+        wall = time.monotonic() - t0
+        sim = float(msrs[-1]["timestamp"]) - float(first["timestamp"])
+        assert sim <= wall + 0.002  # one cycle of catching up at most, and the one answered before t0
+        assert len(msrs) > 20  # still running (a loaded host slows it; pacing never bunches it)
+        assert np.all(np.diff([int(m["send_seq"]) for m in msrs]) % 65536 == 1)
+    finally:
+        emu.stop()
+
+
+def test_pacing_is_refused_without_lockstep():
+    with pytest.raises(EmulatorError, match="set lockstep too"):
+        EmulatorConfig(lockstep_paced=True)
 
 
 def test_lockstep_waits_for_the_answer_however_long_it_takes(remote):

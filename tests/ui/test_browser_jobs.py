@@ -90,6 +90,7 @@ def rig(tmp_path_factory, browser_context_factory):
     config = appliance_config()
     for key, value in CALIBRATION.items():
         setattr(config.calibration, key, value)
+    config.emulator.paced = True  # the arm at its real speed: the browser keeps its share of the 2 cores
     app = Appliance(config.validate(), data_dir, lockstep=True)
     # 15 Hz scene updates (the panel's default is 30): less for the software-rendered 3D views of
     # several browsers on a shared 2-core machine to draw.
