@@ -258,6 +258,24 @@ def build_demos_tab(ctx: ClientContext, tab, view: LiveView) -> None:
     def toggle_hand() -> None:
         hand.gizmo.visible = bool(use_hand.value)
 
+    controlled_toggle = ctx.controlled(toggle_hand)
+
+    def hand_box_changed(event) -> None:
+        if event.client is None:  # the panel unticked it itself (below): no control needed
+            toggle_hand()
+        else:
+            controlled_toggle(event)
+
+    last_mode = {"mode": ""}
+
+    def hand_only_in_teach(status) -> None:
+        # The hand pushes in teach mode only: when the arm leaves it (hold, a stroke, an e-stop),
+        # the box unticks and the gizmo goes, rather than staying as a handle that does nothing.
+        left_teach = last_mode["mode"] == "teach" and status.mode != "teach"
+        last_mode["mode"] = status.mode
+        if left_teach and use_hand.value:
+            use_hand.value = False
+
     def confirm_delete() -> None:
         episode = selected()
         modal = gui.add_modal(f"Delete episode {episode.episode_id}?")
@@ -280,7 +298,8 @@ def build_demos_tab(ctx: ClientContext, tab, view: LiveView) -> None:
         ctx.confirm_motion("scripted demonstrator",
                            lambda: motion_preview(api, "scripted_demonstrator", board=board.value), run_scripted)
     )
-    use_hand.on_update(ctx.controlled(toggle_hand))
+    use_hand.on_update(hand_box_changed)
+    ctx.status_listeners.append(hand_only_in_teach)
     refresh.on_click(ctx.guard(refresh_list))
     chosen.on_update(ctx.guard(show_plot))
     replay.on_click(ctx.guard(run_replay))

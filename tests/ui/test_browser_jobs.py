@@ -284,6 +284,9 @@ def test_a_demonstration_recorded_by_dragging_the_hand_moves_the_arm(rig, app):
         path = np.ptp(arrays.position_m, axis=0)
         assert np.linalg.norm(path) > 0.01, path
         shot(page, "hand_recorded")
+        app.set_mode("hold")  # leaving teach mode puts the hand away: unticked, its gizmo gone
+        assert wait_until(lambda: not gizmo.visible, 60.0), "the hand stayed after teach mode ended"
+        assert wait_until(lambda: not checkbox(page, "Teach with the hand (emulator)").is_checked(), 60.0)
     finally:
         app.set_mode("hold")
 
