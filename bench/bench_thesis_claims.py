@@ -17,7 +17,8 @@ exactly what `appliance trial ...` runs):
 
 The trials are resumable: run again with the same --data-dir and the stored rollouts are
 replayed, so an interrupted run loses nothing. Prints `BENCH claims_<task>_<name> <value>
-<unit>` lines and a Markdown table (the README's). Hours on a shared 2-core machine with the
+<unit>` lines (with each trial's exploration draws: drawn, redrawn because the LWR's limits
+refused them, spent as rollouts, spent although refused) and a Markdown table (the README's). Hours on a shared 2-core machine with the
 defaults; --active-runs and --kinds make it shorter (say so beside the numbers).
 
     .venv/bin/python bench/bench_thesis_claims.py [--tasks ball-in-a-cup basketball]
@@ -135,6 +136,20 @@ def _dr(task: str, report: dict) -> list[tuple[str, str]]:
     return [("domain randomisation: environments (of 5) solved", ", ".join(parts))]
 
 
+def _draws(task: str, kind: str, report: dict) -> None:
+    """Exploration samples drawn, redrawn (the LWR's limits refused them before they ran),
+    spent as rollouts and, of those, refused (redraws exhausted): the trial's total and,
+    for the exploration comparison, per method."""
+    draws = report.get("exploration_draws")
+    if not draws:
+        return
+    for name, counts in [("total", draws["total"])] + [
+            (phase.split()[1], c) for phase, c in draws["phases"].items()
+            if phase.startswith("compare ") and phase != "compare prediction"]:
+        for key in ("drawn", "redrawn", "spent", "spent_refused"):
+            _bench(task, f"{kind}_draws_{name}_{key}", counts[key], "samples")
+
+
 def _finished_report(data_dir: str, kind: str, settings) -> dict | None:
     """The report of a finished trial with exactly these settings in data_dir, if any."""
     with TrialStore(data_dir) as store:
@@ -177,6 +192,7 @@ def main() -> None:
             else:
                 print(f"# {task} {kind}: the finished trial {result['trial_id']} is read, not run again", flush=True)
             _bench(task, f"{kind}_trial_rollouts", result.get("rollouts", "nan"), "rollouts")
+            _draws(task, kind, result)
             for claim, value in SUMMARIES[kind](task, result):
                 rows.append((task, kind, claim, value))
     print("\n| task | trial | claim | here | thesis |\n|---|---|---|---|---|")

@@ -20,6 +20,8 @@ Exploration (LEARNING.md 2)
     Exploration.structured(n_dims, n_kernels, explored, gamma, schedule, seed)
     Exploration.diagonal(imitated_weights, explored, alpha_eps, schedule, seed)
     Exploration.joint(covariance, n_dims, n_kernels, ...)   (e.g. the EB covariance)
+    AdmissibleDraws(admissible, max_redraws): redraw samples a motion check refuses
+        (PoWER(draws=...), power_search(draws=...), CMABaseline.ask(draws))
     ConstantSchedule, GeometricSchedule, InverseSquaredReturnSchedule
     second_difference_matrix, structured_precision, structured_covariance, diagonal_covariance
 
@@ -59,7 +61,7 @@ from .dmp import DMP, Trajectory, fit_dmp
 from .empirical_bayes import (EmpiricalBayesFit, fit_empirical_bayes, prior_variance_fraction,
                               structured_prior_scale, unstructured_covariance)
 from .errors import LearningError
-from .exploration import (ConstantSchedule, Exploration, GeometricSchedule,
+from .exploration import (AdmissibleDraws, ConstantSchedule, Exploration, GeometricSchedule,
                           InverseSquaredReturnSchedule, diagonal_covariance,
                           second_difference_matrix, structured_covariance, structured_precision)
 from .gpdmp import GPDMP, TaskNormaliser, fit_gpdmp, polynomial_features
@@ -83,7 +85,7 @@ __all__ = [
     "eisp_scores", "fit_learning_rate_model", "Rollout", "CMABaseline", "DMP", "Trajectory",
     "canonical_alpha", "fit_dmp", "EmpiricalBayesFit", "fit_empirical_bayes",
     "prior_variance_fraction", "structured_prior_scale", "unstructured_covariance", "LearningError", "ConstantSchedule",
-    "Exploration", "GeometricSchedule", "InverseSquaredReturnSchedule", "diagonal_covariance",
+    "AdmissibleDraws", "Exploration", "GeometricSchedule", "InverseSquaredReturnSchedule", "diagonal_covariance",
     "second_difference_matrix", "structured_covariance", "structured_precision", "GPDMP",
     "TaskNormaliser", "fit_gpdmp", "polynomial_features", "GeneralisationReport",
     "IncrementalLearner", "SearchResult", "SkillDatabase", "generalisation_capability",

@@ -10,6 +10,7 @@ from typing import Sequence
 import numpy as np
 
 from .errors import LearningError
+from .exploration import AdmissibleDraws
 
 
 class CMABaseline:
@@ -38,9 +39,14 @@ class CMABaseline:
         """Current mean (D, N)."""
         return self._expand(self._strategy.mean)
 
-    def ask(self) -> np.ndarray:
-        """Candidate weights (popsize, D, N)."""
-        self._candidates = self._strategy.ask()
+    def ask(self, draws: AdmissibleDraws | None = None, number: int | None = None) -> np.ndarray:
+        """Candidate weights (popsize, D, N), or the first `number` of them (the last batch of
+        a budget; it cannot be told). With draws, a candidate the check refuses is replaced by
+        a new one from the same generation's distribution (cma's ask(1))."""
+        self._candidates = list(self._strategy.ask())[:number]
+        if draws is not None:
+            self._candidates = [draws.draw(lambda: self._strategy.ask(1)[0], first=c, weights_of=self._expand)
+                                for c in self._candidates]
         return np.stack([self._expand(c) for c in self._candidates])
 
     def tell(self, costs) -> None:

@@ -10,15 +10,19 @@ get exactly zero noise.
 The factor beta follows a schedule (`ConstantSchedule`, `GeometricSchedule`, or the thesis'
 `InverseSquaredReturnSchedule`, beta = 1 / sum_i r_i^2). Draws are seeded and the generator
 state is part of `to_dict()` so a stored session resumes with the same draws.
+`AdmissibleDraws` redraws a sample whose motion a check (the robot's limits) refuses before it
+is spent as a rollout, the same for every explorer (PoWER's samples, CMA-ES's candidates).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Callable, Protocol, Sequence, TypeVar
 
 import numpy as np
 
 from .errors import LearningError
+
+T = TypeVar("T")
 
 
 def second_difference_matrix(n: int) -> np.ndarray:
@@ -250,3 +254,48 @@ def _psd_factor(cov: np.ndarray, name: str) -> np.ndarray:
     if values.min() < -1e-9 * max(1.0, values.max()):
         raise LearningError(f"{name} is not positive semi-definite (eigenvalue {values.min():.3g})")
     return vectors * np.sqrt(np.clip(values, 0.0, None))
+
+
+#: Draws per exploration sample before a refused one is spent anyway (then it scores as the
+#: task scores a refused motion). With a fifth of all draws admissible, 1 in 100 samples is spent.
+DEFAULT_MAX_REDRAWS = 20
+
+
+class AdmissibleDraws:
+    """Exploration samples whose motion the system may make: each drawn sample is checked
+    (``admissible(weights)``, e.g. the robot's joint-limit check of the motion they encode)
+    before it is spent as a rollout, and a refused one is drawn again from the same
+    distribution, at most ``max_redraws`` times; if every draw is refused, the last one is
+    spent (the task refuses it and it scores as a refused rollout does). The same rule for
+    every explorer: the exploration distribution restricted to admissible motions.
+
+    Counts: ``drawn`` samples, ``redrawn`` (refused by the check and replaced), ``spent``
+    (handed out as rollouts) of which ``spent_refused`` were refused (redraws exhausted)."""
+
+    def __init__(self, admissible: Callable[[np.ndarray], bool], max_redraws: int = DEFAULT_MAX_REDRAWS):
+        if max_redraws < 0:
+            raise LearningError(f"max_redraws must be >= 0, got {max_redraws}")
+        self.admissible = admissible
+        self.max_redraws = int(max_redraws)
+        self.drawn = self.redrawn = self.spent = self.spent_refused = 0
+
+    def draw(self, sample: Callable[[], T], first: T | None = None,
+             weights_of: Callable[[T], np.ndarray] = lambda x: x) -> T:
+        """A sample from ``sample()`` (``first``, if given, is the first draw, already made)
+        that ``admissible(weights_of(sample))`` accepts, or the last of max_redraws + 1 draws."""
+        candidate = sample() if first is None else first
+        for attempt in range(self.max_redraws + 1):
+            self.drawn += 1
+            ok = bool(self.admissible(weights_of(candidate)))
+            if ok or attempt == self.max_redraws:
+                break
+            self.redrawn += 1
+            candidate = sample()
+        self.spent += 1
+        self.spent_refused += 0 if ok else 1
+        return candidate
+
+    def to_dict(self) -> dict:
+        return {"drawn": self.drawn, "redrawn": self.redrawn, "spent": self.spent,
+                "spent_refused": self.spent_refused, "executed": self.spent - self.spent_refused,
+                "max_redraws": self.max_redraws}

@@ -19,11 +19,11 @@ import numpy as np
 
 from .empirical_bayes import EmpiricalBayesFit, fit_empirical_bayes
 from .errors import LearningError
-from .exploration import Exploration
+from .exploration import AdmissibleDraws, Exploration
 from .gpdmp import GPDMP, as_parameter_matrix, fit_gpdmp, polynomial_features
 from .model_selection import DEFAULT_CRITERION, Criterion, select_orders
 from .power import PoWER
-from .tasks import Task
+from .tasks import Task, exploration_draws
 
 
 @dataclass
@@ -81,16 +81,20 @@ PolicySearch = Callable[..., SearchResult]
 def power_search(task: Task, parameter, initial: np.ndarray, covariance: np.ndarray,
                  max_rollouts: int, weights_shape: tuple[int, ...] | None = None,
                  n_best: int = 10, seed: int = 0, stop_on_success: bool = True,
-                 initial_return: float | None = None) -> SearchResult:
+                 initial_return: float | None = None, draws: AdmissibleDraws | None = None) -> SearchResult:
     """PoWER from `initial` (N_w,) with exploration covariance (N_w, N_w), at most
     max_rollouts rollouts. The unperturbed initial policy seeds the memory (its return is
     measured unless initial_return is given, which costs no rollout). Stops at the first
-    successful rollout if stop_on_success; returns the best rollout seen."""
+    successful rollout if stop_on_success; returns the best rollout seen.
+    draws: the check of every exploration sample before it is spent (default: the task's
+    `exploration_draws`, if it has one; see `Task`)."""
     w0 = np.asarray(initial, dtype=float).reshape(-1)
     task_shape = _task_shape(weights_shape, w0.size)
     shape = (1, w0.size) if weights_shape is None else tuple(weights_shape)
     exploration = Exploration.joint(covariance, shape[0], int(np.prod(shape[1:])), seed=seed)
-    optimiser = PoWER(w0.reshape(exploration.n_dims, exploration.n_kernels), exploration, n_best=n_best)
+    draws = exploration_draws(task) if draws is None else draws
+    optimiser = PoWER(w0.reshape(exploration.n_dims, exploration.n_kernels), exploration, n_best=n_best,
+                      draws=draws)
     used = 0
     if initial_return is None:
         initial_outcome = task.rollout(w0.reshape(task_shape), parameter)

@@ -17,7 +17,7 @@ import numpy as np
 
 from .ask_tell import EXPLORATION, Rollout
 from .errors import LearningError
-from .exploration import Exploration
+from .exploration import AdmissibleDraws, Exploration
 
 
 class PoWER:
@@ -25,10 +25,13 @@ class PoWER:
 
     activations: (T, N) kernel activations psi_n(t) for per-step rewards (optional; e.g.
     `dmp.basis(dt)`); needed only when tell() gets step_rewards.
+    draws: an `AdmissibleDraws` that checks every sample w + eps before ask() hands it out
+    (a refused one is drawn again); None: every sample is handed out.
     """
 
     def __init__(self, weights: np.ndarray, exploration: Exploration, n_best: int = 10,
-                 rollouts_per_update: int = 1, activations: np.ndarray | None = None):
+                 rollouts_per_update: int = 1, activations: np.ndarray | None = None,
+                 draws: AdmissibleDraws | None = None):
         w = np.asarray(weights, dtype=float)
         if w.shape != (exploration.n_dims, exploration.n_kernels):
             raise LearningError(f"weights must have shape ({exploration.n_dims}, "
@@ -40,6 +43,7 @@ class PoWER:
         self.n_best = int(n_best)
         self.rollouts_per_update = int(rollouts_per_update)
         self.activations = None if activations is None else np.asarray(activations, dtype=float)
+        self.draws = draws
         self.memory: list[dict] = []  # {"weights": (D, N), "return": float, "kernel_returns": (N,)}
         self.pending: np.ndarray | None = None
         self.rollout_count = 0
@@ -68,7 +72,9 @@ class PoWER:
     def ask(self) -> Rollout:
         """The next rollout (the same one again until it is told)."""
         if self.pending is None:
-            self.pending = self.weights + self.exploration.sample(1)[0]
+            def sample() -> np.ndarray:
+                return self.weights + self.exploration.sample(1)[0]
+            self.pending = sample() if self.draws is None else self.draws.draw(sample)
         return Rollout(self.update_index, self.rollout_count, EXPLORATION, self.pending.copy())
 
     def tell(self, rollout: Rollout, episode_return: float, step_rewards=None) -> None:

@@ -28,9 +28,18 @@ class Outcome:
 
 
 class Task(Protocol):
-    """Anything that runs a rollout with weights at a task parameter."""
+    """Anything that runs a rollout with weights at a task parameter.
+
+    A task that checks its motions before they run (the robot's limits) may also have an
+    attribute `exploration_draws`: an `AdmissibleDraws` (exploration.py) with that check,
+    which the policy searches use to redraw exploration samples it would refuse."""
 
     def rollout(self, weights: np.ndarray, task_parameter) -> Outcome: ...
+
+
+def exploration_draws(task):
+    """The task's `exploration_draws` (an AdmissibleDraws), or None if it has none."""
+    return getattr(task, "exploration_draws", None)
 
 
 class ViaPointTask:

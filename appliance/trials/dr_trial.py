@@ -61,7 +61,7 @@ def run(context: TrialContext, settings: DomainRandomisationSettings) -> dict:
         rng = np.random.default_rng([context.seed, index])
         exploration = Exploration.joint(initial_exploration(s.task), d.n_dims, dmp.n_kernels,
                                         seed=context.seed * 97 + index)
-        optimiser = PoWER(dmp.weights, exploration, n_best=10)
+        optimiser = PoWER(dmp.weights, exploration, n_best=10, draws=context.draws(s.task, f"dr search {parameter:g}"))
         rewards, densities = [], []
         for _ in range(s.budget):
             rollout = optimiser.ask()

@@ -211,7 +211,7 @@ def _cma_returns(context: TrialContext, s: IncrementalSettings, predicted: np.nd
                            popsize=s.cma_popsize, seed=context.seed * 101 + repeat + 1)
     returns: list[tuple[float, bool]] = []
     while len(returns) < s.compare_budget:
-        candidates = strategy.ask()[: s.compare_budget - len(returns)]
+        candidates = strategy.ask(context.draws(s.task, phase), number=s.compare_budget - len(returns))
         results = context.run(phase, [RolloutRequest(s.task, w, parameter, s.environment, 0) for w in candidates])
         returns.extend((r.reward, r.success) for r in results)
         if any(r.success for r in results) or len(candidates) < s.cma_popsize:

@@ -20,6 +20,7 @@ its MuJoCo scenes once (`physics`).
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Callable, Sequence
@@ -180,6 +181,33 @@ def joint_limits_refusal(q: np.ndarray, limits: SafetyLimits = LWR_LIMITS, flang
     return None
 
 
+_REFUSALS: OrderedDict = OrderedDict()   # (task, weights bytes) -> refusal: an exploration draw is checked, then run
+
+
+def motion_refusal(task: str, weights) -> str | None:
+    """Why the LWR 4+ cannot make the motion of weights (D, N) of the task: out of the arm's
+    reach, or refused by the link's limit check (`joint_limits_refusal`); None if it can. The
+    task parameter and the environment do not enter (the motion is the DMP's path alone).
+    The last few answers are kept: a search checks a sample before it spends it."""
+    w = np.ascontiguousarray(weights, dtype=float)
+    key = (task, w.shape, w.tobytes())
+    if key in _REFUSALS:
+        return _REFUSALS[key]
+    try:
+        refusal = joint_limits_refusal(joint_trajectory(RolloutRequest(task, w, definition(task).start_parameter, 1, 0)))
+    except SceneError as error:
+        refusal = str(error)
+    _REFUSALS[key] = refusal
+    while len(_REFUSALS) > 16:
+        _REFUSALS.popitem(last=False)
+    return refusal
+
+
+def exploration_admissible(task: str) -> Callable[[np.ndarray], bool]:
+    """The check of an exploration sample (weights (D, N)) of the task: True if the arm may make its motion."""
+    return lambda weights: motion_refusal(task, weights) is None
+
+
 def simulate(request: RolloutRequest, scene=None):
     """(trace, score) of one rollout; raises SceneError for a motion the arm cannot make.
     scene: a task physics object of the request's environment (default: this process's
@@ -205,12 +233,13 @@ def run_rollout(request: RolloutRequest) -> RolloutResult:
     beyond an axis's range, speed or acceleration (the link's check with the LWR's own
     limits, as a target rollout on the robot is checked: appliance/trials/robot_rollout.py)
     - is not run and scores 0, with the reason, naming the axis and the limit, in
-    info["refused"]. Exploration noise can push a rollout there; the search then learns
-    from a zero, as it would on the robot."""
+    info["refused"]. The trials' searches check an exploration sample first and draw it
+    again if refused (`exploration_admissible`, AdmissibleDraws), so a rollout gets here
+    refused only when the redraws ran out; it then scores a zero, as it would on the robot."""
+    refusal = motion_refusal(request.task, request.weights)
+    if refusal is not None:
+        return RolloutResult(0.0, False, {"refused": refusal})
     try:
-        refusal = joint_limits_refusal(joint_trajectory(request))
-        if refusal is not None:
-            return RolloutResult(0.0, False, {"refused": refusal})
         trace, result = simulate(request)
     except SceneError as error:
         return RolloutResult(0.0, False, {"refused": str(error)})

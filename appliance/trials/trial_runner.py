@@ -19,9 +19,9 @@ import numpy as np
 import scipy.linalg
 
 from appliance.errors import UserError
-from appliance.learning import Outcome, power_search, structured_covariance
+from appliance.learning import AdmissibleDraws, Outcome, power_search, structured_covariance
 from appliance.trials.skill_tasks import (BatchRunner, RolloutRequest, RolloutResult, definition,
-                                          demonstration_dmp, run_batch)
+                                          demonstration_dmp, exploration_admissible, run_batch)
 from appliance.trials.trial_store import TrialRun, TrialStore, weights_digest
 
 Progress = Callable[[str], None]
@@ -115,6 +115,7 @@ class TrialContext:
         self._seq = 0
         self._sample_seq = 0
         self._event_seq = 0
+        self._draws: dict[str, AdmissibleDraws] = {}
 
     @property
     def stored_rollouts(self) -> int:
@@ -192,6 +193,23 @@ class TrialContext:
     def task(self, task: str, environment: int, phase: str, by_operator: bool = False) -> "RecordedTask":
         return RecordedTask(self, task, environment, phase, by_operator)
 
+    # --- exploration draws -------------------------------------------------------------
+    def draws(self, task: str, phase: str) -> AdmissibleDraws:
+        """The check of every exploration sample of a phase before it is spent: a sample whose
+        motion the LWR 4+'s limits refuse is drawn again (AdmissibleDraws), the same for every
+        explorer. Counted per phase (a resumed trial runs the same draws again, so the counts
+        are those of an uninterrupted run)."""
+        if phase not in self._draws:
+            self._draws[phase] = AdmissibleDraws(exploration_admissible(task))
+        return self._draws[phase]
+
+    def draw_counts(self) -> dict:
+        """Exploration draws per phase and in total: drawn, redrawn (refused before they ran),
+        spent as rollouts, of which refused (redraws exhausted; scored 0) and executed."""
+        phases = {phase: draws.to_dict() for phase, draws in self._draws.items()}
+        keys = ("drawn", "redrawn", "spent", "spent_refused", "executed")
+        return {"phases": phases, "total": {k: sum(p[k] for p in phases.values()) for k in keys}}
+
     # --- derived entries ----------------------------------------------------------------
     def add_sample(self, database: str, parameter, weights: np.ndarray, rollout_seq: int | None = None) -> None:
         seq = self._sample_seq
@@ -240,6 +258,11 @@ class RecordedTask:
         self.environment = int(environment)
         self.phase = phase
         self.by_operator = by_operator
+
+    @property
+    def exploration_draws(self) -> AdmissibleDraws:
+        """The redraw check of the current phase's exploration samples (the learning core's searches use it)."""
+        return self.context.draws(self.name, self.phase)
 
     def rollout(self, weights, task_parameter) -> Outcome:
         w = np.asarray(weights, dtype=float).reshape(self.definition.weights_shape)

@@ -97,6 +97,7 @@ def run_trial(data_dir: str | Path, kind: str, settings, new: bool = False, prog
         except LearningError as error:   # a numerical failure of the learning core: stored rollouts stay
             raise UserError(f"trial {trial.id} stopped after {context.rollouts_so_far} rollouts: the learning core "
                             f"refused: {error}") from None
+        result = {**result, "exploration_draws": context.draw_counts()}
         report = write_report(store, store.trial(trial.id), data_dir, result)
         store.finish_trial(trial.id, "complete", str(report))
         say(f"trial {trial.id} complete: {context.rollouts_so_far} rollouts ({context.replayed} replayed from the "

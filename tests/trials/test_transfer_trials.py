@@ -56,6 +56,23 @@ def test_incremental_trial_with_the_exploration_comparison(tmp_path):
     if report["exploration_comparison"]:
         assert set(report["exploration_comparison"]["first_success"]) == {"EB", "UN", "PN", "CMA"}
     assert any("g =" in line for line in lines)
+    _check_draws(report, rollouts)
+
+
+def _check_draws(report, rollouts):
+    """Every exploration sample the LWR's limits refuse is drawn again before it is spent; a
+    spent one is refused (and stored so) only when the redraws ran out."""
+    draws = report["exploration_draws"]
+    total = draws["total"]
+    assert total["drawn"] == total["spent"] + total["redrawn"] and total["executed"] == total["spent"] - total["spent_refused"]
+    assert total["redrawn"] > 0                            # the limits do refuse exploration samples here
+    for phase, counts in draws["phases"].items():
+        assert counts["drawn"] <= counts["spent"] * (counts["max_redraws"] + 1)
+        in_phase = [r for r in rollouts if r.phase == phase]
+        assert len(in_phase) >= counts["spent"]            # a phase may also run its prediction
+        if phase.startswith("compare ") and phase != "compare prediction":   # exploration rollouts only
+            assert len(in_phase) == counts["spent"]
+            assert sum("refused" in r.info for r in in_phase) == counts["spent_refused"]
 
 
 def test_active_trial_against_random_order(tmp_path):
