@@ -98,6 +98,9 @@ def run_trial(data_dir: str | Path, kind: str, settings, new: bool = False, prog
             raise UserError(f"trial {trial.id} stopped after {context.rollouts_so_far} rollouts: the learning core "
                             f"refused: {error}") from None
         result = {**result, "exploration_draws": context.draw_counts()}
+        draws = result["exploration_draws"]["total"]
+        say(f"exploration samples: {draws['drawn']} drawn, {draws['redrawn']} refused by the limits and drawn again, "
+            f"{draws['spent']} run as rollouts ({draws['spent_refused']} still refused after the redraws, scored 0)")
         report = write_report(store, store.trial(trial.id), data_dir, result)
         store.finish_trial(trial.id, "complete", str(report))
         say(f"trial {trial.id} complete: {context.rollouts_so_far} rollouts ({context.replayed} replayed from the "

@@ -57,6 +57,8 @@ def test_incremental_trial_with_the_exploration_comparison(tmp_path):
         assert set(report["exploration_comparison"]["first_success"]) == {"EB", "UN", "PN", "CMA"}
     assert any("g =" in line for line in lines)
     _check_draws(report, rollouts)
+    assert any(line.startswith("exploration samples: ") and "refused by the limits and drawn again" in line
+               for line in lines)
 
 
 def _check_draws(report, rollouts):
