@@ -1,12 +1,12 @@
 """``appliance improve``: a supervised planing improvement session from the command line.
 
     appliance improve [--demo ID] --board A [--auto-scale] [--strokes-ip 30] [--strokes-exp K]
-                      [--strokes-up 10] [--seed N] [--simulated] [--new] [--yes] [--register]
+                      [--strokes-up 10] [--rounds 2] [--seed N] [--simulated] [--new] [--yes] [--register]
                       [--extent probe|corners|nominal] [--edge-search MM] [--data-dir DIR]
 
 Imitates the demonstration (episode ID of the store; with --simulated and no
 --demo, a simulated demonstration of the board's typical stroke), then runs
-IP, EXP1, UP1, EXP2, UP2. After each stroke it asks for the chips weight on
+IP, EXP1, UP1, EXP2, UP2 (--rounds 1: IP, EXP1, UP1). After each stroke it asks for the chips weight on
 stdin (refused entries are asked again), or takes the scale's reading with
 --auto-scale. Progress goes to stderr; the report's path to stdout. Killed or
 interrupted, the same command resumes the unfinished session at its exact
@@ -56,6 +56,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--strokes-exp", type=int, default=DEFAULT_STROKES_EXP,
                         help=f"exploration strokes per PI2 round, K (default {DEFAULT_STROKES_EXP})")
     parser.add_argument("--strokes-up", type=int, default=10, help="strokes per updated policy (default 10)")
+    parser.add_argument("--rounds", type=int, choices=(1, 2), default=2,
+                        help="PI2 rounds: 2 (default) is the thesis' Table 3.1, EXP1 UP1 EXP2 UP2; 1 stops after UP1")
     parser.add_argument("--seed", type=int, default=0, help="seed of the exploration noise (and the simulation)")
     parser.add_argument("--simulated", action="store_true",
                         help="plane with the in-process cutting model instead of the robot (default: the emulator "
@@ -77,7 +79,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     settings = SessionSettings(strokes_ip=args.strokes_ip, strokes_exp=args.strokes_exp,
-                               strokes_up=args.strokes_up, seed=args.seed).validated()
+                               strokes_up=args.strokes_up, rounds=args.rounds, seed=args.seed).validated()
     data_dir = resolve_data_dir(args.data_dir)
     source = scale_weight_source if args.auto_scale else _prompt_weight
     if args.simulated:

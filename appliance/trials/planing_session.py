@@ -357,7 +357,7 @@ class PlaningSession:
     def _sync(self, event: str) -> None:
         """Derive the rounds' PI2 states and updates from the stored strokes and weights and
         write any that differ from (or are missing in) the store."""
-        for r in (1, 2):
+        for r in range(1, self.settings.rounds + 1):
             if self._weighed_count() < self._first_index(f"EXP{r}"):
                 return
             rnd = self.rounds.get(r) or self._start_round(r)
@@ -451,6 +451,8 @@ def find_unfinished_session(store: SessionStore, board: str, demo_episode_id: in
               "settings": settings.to_dict()}
     for row in reversed(store.list_sessions()):
         config = json.loads(row["config_json"])
+        if isinstance(config.get("settings"), dict):  # settings added since it was stored take their defaults
+            config = {**config, "settings": {**SessionSettings().to_dict(), **config["settings"]}}
         if any_demo:
             config = {**config, "demo_episode_id": demo_episode_id}
         if row["ended_at"] is None and config == wanted:

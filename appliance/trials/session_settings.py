@@ -26,6 +26,8 @@ class SessionSettings:
     strokes_ip: int = 30
     strokes_exp: int = 10
     strokes_up: int = 10
+    # PI2 rounds: 2 is the thesis' Table 3.1 (EXP1, UP1, EXP2, UP2); 1 stops after UP1 (a quick check)
+    rounds: int = 2
     alpha_eps: tuple[float, float] = (0.40, 0.30)
     n_kernels: int = 14
     orientation: str = "quaternion"
@@ -42,6 +44,8 @@ class SessionSettings:
     def validated(self) -> "SessionSettings":
         if self.strokes_ip < 1 or self.strokes_up < 1:
             raise SessionError(f"IP and UP need at least one stroke each, got {self.strokes_ip} and {self.strokes_up}")
+        if self.rounds not in (1, 2):
+            raise SessionError(f"a session has 1 or 2 PI2 rounds, got {self.rounds}")
         if self.strokes_exp < 2:
             raise SessionError(f"a PI2 round needs at least 2 exploration strokes, got {self.strokes_exp}")
         if len(self.alpha_eps) != 2 or not all(a > 0 for a in self.alpha_eps):
@@ -52,8 +56,9 @@ class SessionSettings:
 
     def schedule(self) -> list[tuple[str, int]]:
         """(phase, stroke count) in session order."""
-        return [("IP", self.strokes_ip), ("EXP1", self.strokes_exp), ("UP1", self.strokes_up),
-                ("EXP2", self.strokes_exp), ("UP2", self.strokes_up)]
+        rounds = [(f"EXP{r}", self.strokes_exp) for r in range(1, self.rounds + 1)]
+        updates = [(f"UP{r}", self.strokes_up) for r in range(1, self.rounds + 1)]
+        return [("IP", self.strokes_ip)] + [phase for pair in zip(rounds, updates) for phase in pair]
 
     def to_dict(self) -> dict:
         return {**dataclasses.asdict(self), "alpha_eps": list(self.alpha_eps)}

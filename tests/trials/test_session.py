@@ -210,9 +210,37 @@ def test_refusals_of_bad_weights_and_wrong_steps(store, demo_b):
     assert [e.value for e in session.weight_history(0)] == [pytest.approx(0.21)]
 
 
+def test_one_round_stops_after_up1_and_its_update_is_the_two_round_sessions_first(store, demo_b, tmp_path):
+    import dataclasses
+
+    one, report, seen = full_run(store, demo_b, tmp_path / "one", settings=dataclasses.replace(SMALL, rounds=1))
+    assert one.finished and [len(one.samples()[p]) for p in PHASES] == [4, 3, 3, 0, 0]
+    assert len(seen) == 10 and "UP1 3/3" in seen[-1][1]
+    row = report.rows[0]
+    assert row["UP2"] is None and row["p(IP<UP2)"] is None and row["p(IP<UP1)"] is not None
+    two, _, _ = full_run(store, demo_b, tmp_path / "two")
+    up1 = [p for p in store.list_policies() if p["name"] == "UP1" and p["kind"] == "force_weights"]
+    by_session = {p["session_id"]: store.get_policy(p["id"])["parameters"]["force_weights"] for p in up1}
+    assert by_session[one.session_id] == by_session[two.session_id]  # the same first round, bit for bit
+
+
+def test_a_session_stored_before_a_setting_existed_is_found_to_resume(store, demo_b):
+    session = PlaningSession.create(store, demo_b, "B", SMALL)
+    import sqlite3
+
+    with sqlite3.connect(store.path) as db:  # as an older version stored it: without "rounds"
+        (text,) = db.execute("SELECT config_json FROM sessions WHERE id = ?", (session.session_id,)).fetchone()
+        config = json.loads(text)
+        del config["settings"]["rounds"]
+        db.execute("UPDATE sessions SET config_json = ? WHERE id = ?", (json.dumps(config), session.session_id))
+    assert find_unfinished_session(store, "B", None, SMALL) == session.session_id
+
+
 def test_bad_session_settings_and_boards_are_refused(store, demo_b):
     with pytest.raises(SessionError, match="at least 2 exploration"):
         PlaningSession.create(store, demo_b, "B", SessionSettings(strokes_exp=1))
+    with pytest.raises(SessionError, match="1 or 2 PI2 rounds"):
+        PlaningSession.create(store, demo_b, "B", SessionSettings(rounds=3))
     with pytest.raises(SessionError, match="unknown board"):
         PlaningSession.create(store, demo_b, "Z", SMALL)
     with pytest.raises(SessionError, match="no session 99"):

@@ -1,7 +1,7 @@
 """The same lockstep session twice over the real FRI/CAN path, once with the host loaded by a CPU burner:
-`appliance improve` (scripted demonstration + 3 IP / 3 EXP / 3 UP strokes per phase, board B: the
+`appliance improve --rounds 1` (scripted demonstration + 3 IP / 3 EXP / 3 UP strokes, board B: the
 shortest demonstration and strokes) gives identical chips weights and identical policy weights after
-every update, because the appliance holds the lockstep clock. The slow variant (make soak) runs the
+the update, because the appliance holds the lockstep clock. The slow variant (make soak) runs the
 README's full board-A session twice and compares the Table 3.1 rows."""
 import json
 import subprocess
@@ -14,7 +14,7 @@ import pytest
 from appliance.store import SessionStore
 
 ROOT = Path(__file__).resolve().parents[2]
-COUNTS = ["--strokes-ip", "3", "--strokes-exp", "3", "--strokes-up", "3"]
+COUNTS = ["--strokes-ip", "3", "--strokes-exp", "3", "--strokes-up", "3", "--rounds", "1"]
 
 
 def improve(data_dir: Path, config: Path, board: str = "B", counts=COUNTS, timeout_s: float = 1500.0):
@@ -46,7 +46,7 @@ def free_ports_toml(tmp_path):
     return path
 
 
-@pytest.mark.early  # minutes (two 15-stroke sessions): started first on the two workers (tests/conftest.py)
+@pytest.mark.early  # minutes (two 9-stroke sessions): started first on the two workers (tests/conftest.py)
 def test_the_same_lockstep_session_twice_one_under_a_cpu_burner_gives_identical_weights(tmp_path, free_ports_toml):
     quiet = improve(tmp_path / "quiet", free_ports_toml)
     assert quiet.returncode == 0, quiet.stderr[-3000:]
@@ -58,10 +58,10 @@ def test_the_same_lockstep_session_twice_one_under_a_cpu_burner_gives_identical_
         burner.wait()
     assert loaded.returncode == 0, loaded.stderr[-3000:]
     a, b = outcome(tmp_path / "quiet"), outcome(tmp_path / "loaded")
-    assert len(a["chips_g"]) == 15 and a["chips_g"] == b["chips_g"]
-    assert sum(g > 0 for g in a["chips_g"]) >= 10  # the strokes cut: the weights compared are not all zero
+    assert len(a["chips_g"]) == 9 and a["chips_g"] == b["chips_g"]
+    assert sum(g > 0 for g in a["chips_g"]) >= 6  # the strokes cut: the weights compared are not all zero
     np.testing.assert_array_equal(a["ip"], b["ip"])  # the demonstration was imitated identically
-    assert set(a["updates"]) == {"UP1", "UP2"} and a["updates"] == b["updates"]  # bit-identical float lists
+    assert set(a["updates"]) == {"UP1"} and a["updates"] == b["updates"]  # bit-identical float lists
     assert not np.array_equal(a["updates"]["UP1"], a["ip"])  # the update moved the policy
     assert a["pi2_states"] == b["pi2_states"]
     for x, y in zip(a["stroke_weights"], b["stroke_weights"]):
@@ -70,7 +70,7 @@ def test_the_same_lockstep_session_twice_one_under_a_cpu_burner_gives_identical_
     record = a["reproduce"]
     assert record["seed"] == 0 and record["board"] == "B" and record["clock_held"] is True
     assert len(record["demonstration"]["sha256"]) == 64 and record["versions"]["mujoco"]
-    assert record["settings"]["strokes_ip"] == 3
+    assert record["settings"]["strokes_ip"] == 3 and record["settings"]["rounds"] == 1
 
 
 @pytest.mark.slow

@@ -18,9 +18,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-# Minutes of browser work (about 8 minutes of one worker in a quiet full run): in make soak, not
-# make test, which it took from 11 to 14.5 minutes on 2 cores; started first there (early).
-pytestmark = [pytest.mark.early, pytest.mark.slow]
+# Minutes of browser work (about 5 minutes of one worker): started first (early) in make test.
+pytestmark = pytest.mark.early
 
 from tests.support.browser import (
     button,
@@ -538,6 +537,7 @@ def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_tab
 # --- access and shutdown ----------------------------------------------------------------------
 
 
+@pytest.mark.slow  # a third page load (half a minute): make soak; the token gate's rules: tests/ui/test_panel_units.py
 def test_login_with_token_and_refusal_without(rig, app, tmp_path):
     panel = Panel(app, port=0, data_dir=tmp_path, require_token=True, print_fn=lambda *_a: None).start()
     # A page of its own, closed after: one page load (sending the watcher there and back again was
