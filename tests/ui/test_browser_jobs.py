@@ -53,11 +53,12 @@ from tests.support.panel_pages import (
     wait_enabled,
     wait_text,
 )
+from tests.support.origin_probe import PROBE_JS, foreign_site
 from tests.support.real_appliance import appliance_config, bring_up
 
 from appliance.service import Appliance
 from recorder.export.common import load_for_export
-from ui.access import TOKEN_FILE
+from ui.access import POLICY_VIOLATION, TOKEN_FILE
 from ui.panel import Panel
 
 MOTION_BUTTONS = ("Hold", "Teach", "Monitor", "Guided calibration")
@@ -89,7 +90,12 @@ def rig(tmp_path_factory, browser_context_factory):
     config = appliance_config()
     for key, value in CALIBRATION.items():
         setattr(config.calibration, key, value)
-    config.emulator.paced = True  # the arm at its real speed: the browser keeps its share of the 2 cores
+    # The arm at its real speed (paced), on a 4 ms FRI cycle (a rate FRI offers, 1-100 ms): the
+    # panel's jobs do not depend on the rate, and the emulator, the link and the recordings then
+    # take a quarter of the CPU of 1 kHz, which the browser's software rendering needs on 2 cores
+    # (the module took 320 s at 1 kHz, 163 s at 4 ms). The 1 kHz path: tests/appliance/.
+    config.emulator.paced = True
+    config.robot.cycle_ms = 4.0
     app = Appliance(config.validate(), data_dir, lockstep=True)
     # 15 Hz scene updates (the panel's default is 30): less for the software-rendered 3D views of
     # several browsers on a shared 2-core machine to draw.
@@ -535,6 +541,22 @@ def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_tab
 
 
 # --- access and shutdown ----------------------------------------------------------------------
+
+
+def test_a_websocket_from_another_origin_is_refused_the_panels_own_page_is_served(rig):
+    """A page of another origin, open in the operator's browser, cannot talk to the panel: its
+    websocket is closed before a single message; the same probe from the panel's page is served."""
+    ws_url = f"ws://127.0.0.1:{rig['panel'].port}/"
+    with foreign_site() as url:
+        stranger = rig["context"].new_page()
+        try:
+            stranger.goto(url)
+            result = stranger.evaluate(PROBE_JS, ws_url)
+        finally:
+            stranger.close()
+    assert result["messages"] == 0 and result["code"] == POLICY_VIOLATION, result
+    own = owner_page(rig).evaluate(PROBE_JS, ws_url)
+    assert own["opened"] and own["messages"] >= 1, own
 
 
 @pytest.mark.slow  # a third page load (half a minute): make soak; the token gate's rules: tests/ui/test_panel_units.py
