@@ -227,36 +227,32 @@ def test_control_rejects_bad_requests(remote, emulator, control):
     remote.run_for(0.02)  # the emulator keeps running
 
 
-@pytest.mark.slow  # a timed figure: bench_emulator measures it in make bench; this runs in make soak
-def test_lockstep_runs_faster_than_real_time(remote):
-    emu = start_emulator(remote, lockstep=True)
+def lockstep_run(remote, seconds: float, **kw):
+    """(emulator seconds, wall seconds, measurements) of ``seconds`` answered by ``remote``; asserts
+    that no cycle was skipped."""
+    emu = start_emulator(remote, lockstep=True, **kw)
     try:
         remote.run_for(0.1)
         first = remote.answer_one()
         t0 = time.monotonic()
-        msrs = remote.run_for(1.0)
+        msrs = remote.run_for(seconds)
         wall = time.monotonic() - t0
-        sim = float(msrs[-1]["timestamp"]) - float(first["timestamp"])
-        assert sim / wall > 1.5
-        assert np.all(np.diff([int(m["send_seq"]) for m in msrs]) % 65536 == 1)
     finally:
         emu.stop()
+    assert np.all(np.diff([int(m["send_seq"]) for m in msrs]) % 65536 == 1)
+    return float(msrs[-1]["timestamp"]) - float(first["timestamp"]), wall, msrs
+
+
+@pytest.mark.slow  # a timed figure: bench_emulator measures it in make bench; this runs in make soak
+def test_lockstep_runs_faster_than_real_time(remote):
+    sim, wall, _ = lockstep_run(remote, 1.0)
+    assert sim / wall > 1.5
 
 
 def test_paced_lockstep_never_runs_ahead_of_the_wall_clock_and_loses_no_cycle(remote):
-    emu = start_emulator(remote, lockstep=True, lockstep_paced=True)
-    try:
-        remote.run_for(0.1)
-        first = remote.answer_one()
-        t0 = time.monotonic()
-        msrs = remote.run_for(0.5)
-        wall = time.monotonic() - t0
-        sim = float(msrs[-1]["timestamp"]) - float(first["timestamp"])
-        assert sim <= wall + 0.002  # one cycle of catching up at most, and the one answered before t0
-        assert len(msrs) > 20  # still running (a loaded host slows it; pacing never bunches it)
-        assert np.all(np.diff([int(m["send_seq"]) for m in msrs]) % 65536 == 1)
-    finally:
-        emu.stop()
+    sim, wall, msrs = lockstep_run(remote, 0.5, lockstep_paced=True)
+    assert sim <= wall + 0.002  # one cycle of catching up at most, and the one answered before t0
+    assert len(msrs) > 20  # still running (a loaded host slows it; pacing never bunches it)
 
 
 def test_pacing_is_refused_without_lockstep():
