@@ -20,7 +20,6 @@ its MuJoCo scenes once (`physics`).
 """
 from __future__ import annotations
 
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Callable, Sequence
@@ -181,26 +180,22 @@ def joint_limits_refusal(q: np.ndarray, limits: SafetyLimits = LWR_LIMITS, flang
     return None
 
 
-_REFUSALS: OrderedDict = OrderedDict()   # (task, weights bytes) -> refusal: an exploration draw is checked, then run
-
-
 def motion_refusal(task: str, weights) -> str | None:
     """Why the LWR 4+ cannot make the motion of weights (D, N) of the task: out of the arm's
     reach, or refused by the link's limit check (`joint_limits_refusal`); None if it can. The
     task parameter and the environment do not enter (the motion is the DMP's path alone).
     The last few answers are kept: a search checks a sample before it spends it."""
     w = np.ascontiguousarray(weights, dtype=float)
-    key = (task, w.shape, w.tobytes())
-    if key in _REFUSALS:
-        return _REFUSALS[key]
+    return _motion_refusal_of(task, w.shape, w.tobytes())
+
+
+@lru_cache(maxsize=16)  # keyed by the weights' bytes: an exploration draw is checked, then run
+def _motion_refusal_of(task: str, shape: tuple[int, ...], data: bytes) -> str | None:
+    w = np.frombuffer(data, dtype=float).reshape(shape)
     try:
-        refusal = joint_limits_refusal(joint_trajectory(RolloutRequest(task, w, definition(task).start_parameter, 1, 0)))
+        return joint_limits_refusal(joint_trajectory(RolloutRequest(task, w, definition(task).start_parameter, 1, 0)))
     except SceneError as error:
-        refusal = str(error)
-    _REFUSALS[key] = refusal
-    while len(_REFUSALS) > 16:
-        _REFUSALS.popitem(last=False)
-    return refusal
+        return str(error)
 
 
 def exploration_admissible(task: str) -> Callable[[np.ndarray], bool]:
