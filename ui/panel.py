@@ -178,6 +178,10 @@ class Panel:
             session.trials_tab.close()
         self.updater.remove(client.client_id)
         self.hub.forget(client.client_id)
+        if self.stopping:
+            # The server's stop disconnects every browser, and its callbacks may run after the
+            # appliance has stopped too (its link and rings closed): nothing to hold then.
+            return
         try:
             if self.arbiter.client_left(client.client_id):
                 self._held += 1
