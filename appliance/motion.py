@@ -325,7 +325,11 @@ class CheckedMotion:
         # Minimum jerk peaks at 1.875 x the mean speed and at 5.774 d / T^2 acceleration (kept
         # within 80 % of the limit: a short move is as quick as the limits allow, not min_move_s).
         accel = 0.8 * self.client.limits.max_acceleration_m_s2
-        duration = max(self.min_move_s, 1.875 * angle / self.speed_rad_s, 1.875 * distance / self.speed_m_s,
+        # Within what the link's per-cycle steps allow on this cycle (a move planned faster would
+        # be refused; the link would otherwise leave the arm behind its setpoint).
+        max_m_s, max_rad_s = self.client.max_speeds
+        speed_m_s, speed_rad_s = min(self.speed_m_s, 0.95 * max_m_s), min(self.speed_rad_s, 0.95 * max_rad_s)
+        duration = max(self.min_move_s, 1.875 * angle / speed_rad_s, 1.875 * distance / speed_m_s,
                        math.sqrt(5.774 * distance / accel))
         points = point_to_point(T_now, T_goal, duration, CONTROL_PERIOD_S, self.stiffness, self.damping)
         try:

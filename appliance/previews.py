@@ -20,7 +20,7 @@ ACTIONS = ("mode:hold", "mode:teach", "mode:monitor", "calibrate", "scripted_dem
 
 def _limits(app) -> tuple[tuple[str, str], ...]:
     limits = app.client.limits
-    return (("speed limit", f"{limits.max_speed_m_s:g} m/s"),
+    return (("speed limit", f"{app.client.max_speeds[0]:.3g} m/s"),
             ("e-stop at", f"{limits.stop_force_n:g} N measured contact force"))
 
 

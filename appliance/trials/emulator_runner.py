@@ -126,10 +126,13 @@ def stroke_points(rollout: dict[str, np.ndarray], stiffness=STROKE_STIFFNESS, da
                         tcp_ft, stiffness, damping)
 
 
-def slowed_to_limit(points: np.ndarray, max_speed_m_s: float, margin: float = 0.95) -> np.ndarray:
+def slowed_to_limit(points: np.ndarray, max_speed_m_s: float, margin: float = 0.99) -> np.ndarray:
     """``points`` with time stretched so their peak speed stays within ``margin``
     of the limit (a demonstration as brisk as the limit allows would otherwise
-    be refused for a DMP overshoot of a fraction of a percent)."""
+    be refused for a DMP overshoot of a fraction of a percent). ``max_speed_m_s``:
+    the link's (``LinkClient.max_speeds``), which its per-cycle step may set below
+    the configured speed (at 1 kHz the default 0.5 mm step allows 0.5 m/s; the
+    emulator's demonstrations peak near 0.49 m/s)."""
     pos = points["cart_pos"].reshape(-1, 3, 4)[:, :, 3]
     dt = np.diff(points["t_s"])
     if len(dt) == 0:
@@ -223,7 +226,7 @@ class EmulatorStrokeRunner(StrokeRunner):
         if arrays["normal_force_n"].max() > MAX_COMMANDED_FORCE_N:
             raise StrokeRunnerError(f"policy commands {arrays['normal_force_n'].max():.0f} N normal force, above "
                                     f"the {MAX_COMMANDED_FORCE_N:.0f} N limit of a planing stroke")
-        points = slowed_to_limit(stroke_points(arrays, self.stiffness), self.app.client.limits.max_speed_m_s)
+        points = slowed_to_limit(stroke_points(arrays, self.stiffness), self.app.client.max_speeds[0])
         started = time.monotonic()
         self._ensure_holding()
         board_state = self.planing.begin(self.board, self.seed, stroke_seed=stroke_seed(self.seed, stroke_index),

@@ -119,7 +119,7 @@ class LabStrokeRunner(StrokeRunner):
             raise StrokeRunnerError(f"policy commands {arrays['normal_force_n'].max():.0f} N normal force, above "
                                     f"the {MAX_COMMANDED_FORCE_N:.0f} N limit of a planing stroke")
         self.check_on_board(arrays["position_m"])
-        points = slowed_to_limit(stroke_points(arrays, self.stiffness), self.app.client.limits.max_speed_m_s)
+        points = slowed_to_limit(stroke_points(arrays, self.stiffness), self.app.client.max_speeds[0])
         started = time.monotonic()
         self._ensure_holding()
         up = self.board.up_axis

@@ -186,7 +186,7 @@ class LinkClient:
             check_joint_trajectory(points, self.limits, start_joints=q_now,
                                    flange_to_tcp=flange_to_tcp(q_now, latest["msr_cart_pos"][-1]))
         else:
-            check_trajectory(points, self.limits, start_frame=self.status().msr_cart_pos)
+            check_trajectory(points, self.limits, start_frame=self.status().msr_cart_pos, cycle_s=self.cycle_s)
         self._stop_feeder()
         with self._lock:
             self._trajectory_id += 1
@@ -289,6 +289,12 @@ class LinkClient:
     def cycle_s(self) -> float:
         """The KRC's cycle (s) as its measurements state it (1 ms before the first one)."""
         return float(self._status_ring.records[0]["krc_cycle_s"]) or 0.001
+
+    @property
+    def max_speeds(self) -> tuple[float, float]:
+        """The fastest a Cartesian trajectory may move on this KRC's cycle (m/s, rad/s): what
+        ``execute`` allows (``SafetyLimits.setpoint_speeds``); planners stay within it."""
+        return self.limits.setpoint_speeds(self.cycle_s)
 
     def run_cycles(self, cycles: int, until: GateEvent = GateEvent(0), what: str = "the emulator") -> LinkStatus:
         """hold_clock: let the emulator run ``cycles`` cycles, fewer when an event of ``until``

@@ -173,6 +173,14 @@ class SafetyLimits:
     def max_joint_speed_rad_s(self) -> np.ndarray:
         return np.deg2rad(self.max_joint_speed_deg_s)
 
+    def setpoint_speeds(self, cycle_s: float) -> tuple[float, float]:
+        """The fastest a trajectory may move on a ``cycle_s`` FRI cycle (m/s, rad/s): the configured
+        speeds, or the per-cycle steps over one cycle where those are lower. The link moves its
+        setpoint at most one step per cycle, so a faster trajectory would end with the arm still
+        on its way (at a 4 ms cycle the default 0.5 mm step allows 0.125 m/s)."""
+        return (min(self.max_speed_m_s, self.max_step_m / cycle_s),
+                min(self.max_angular_speed_rad_s, self.max_step_rad / cycle_s))
+
     def check_cycle(self, cycle_s: float) -> None:
         """Refuse per-cycle steps that let a setpoint move faster than the
         configured speeds over a ``cycle_s`` FRI cycle."""
@@ -228,12 +236,14 @@ def checked_timing(points: np.ndarray, fields) -> np.ndarray:
     return t
 
 
-def check_trajectory(points: np.ndarray, limits: SafetyLimits, start_frame=None) -> None:
+def check_trajectory(points: np.ndarray, limits: SafetyLimits, start_frame=None, cycle_s: float | None = None) -> None:
     """Raise TrajectoryRejected unless every point of ``points`` (SETPOINT_DTYPE)
     is within ``limits``: finite values, increasing time, valid rotations,
     workspace box, speed, angular speed, acceleration, force, torque,
     stiffness and damping ranges; and, with ``start_frame`` (12 floats, the
-    current pose), a first point within max_start_offset_m of it.
+    current pose), a first point within max_start_offset_m of it. With
+    ``cycle_s`` (the FRI cycle, s) the speeds are also those the per-cycle
+    steps allow (``SafetyLimits.setpoint_speeds``).
     """
     points = np.atleast_1d(points)
     n = len(points)
@@ -261,20 +271,29 @@ def check_trajectory(points: np.ndarray, limits: SafetyLimits, start_frame=None)
         if offset > limits.max_start_offset_m:
             raise TrajectoryRejected("start offset", 0, offset, f"{limits.max_start_offset_m} m")
     if n > 1:
+        speed_bound, speed_limit = f"{limits.max_speed_m_s} m/s", limits.max_speed_m_s
+        angular_bound, angular_limit = f"{limits.max_angular_speed_rad_s} rad/s", limits.max_angular_speed_rad_s
+        if cycle_s is not None:
+            stepped, stepped_angular = limits.setpoint_speeds(cycle_s)
+            per_cycle = f"per {1000 * cycle_s:g} ms FRI cycle"
+            if stepped < speed_limit:
+                speed_limit = stepped
+                speed_bound = f"{stepped:.4g} m/s (max_step_m = {limits.max_step_m:g} m {per_cycle})"
+            if stepped_angular < angular_limit:
+                angular_limit = stepped_angular
+                angular_bound = f"{stepped_angular:.4g} rad/s (max_step_rad = {limits.max_step_rad:g} rad {per_cycle})"
         dt = np.diff(t)
         vel = np.diff(pos, axis=0) / dt[:, None]
         speed = np.linalg.norm(vel, axis=1)
-        i = _first_beyond(speed, limits.max_speed_m_s)
+        i = _first_beyond(speed, speed_limit)
         if i is not None:
-            raise TrajectoryRejected("max speed", i + 1, float(speed[i]), f"{limits.max_speed_m_s} m/s")
+            raise TrajectoryRejected("max speed", i + 1, float(speed[i]), speed_bound)
         rel = np.einsum("nji,njk->nik", rot[:-1], rot[1:])
         cos_angle = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
         ang_speed = np.arccos(cos_angle) / dt
-        i = _first_beyond(ang_speed, limits.max_angular_speed_rad_s)
+        i = _first_beyond(ang_speed, angular_limit)
         if i is not None:
-            raise TrajectoryRejected(
-                "max angular speed", i + 1, float(ang_speed[i]), f"{limits.max_angular_speed_rad_s} rad/s"
-            )
+            raise TrajectoryRejected("max angular speed", i + 1, float(ang_speed[i]), angular_bound)
         if n > 2:
             # central differences of the piecewise-constant velocities
             t_mid = 0.5 * (t[1:] + t[:-1])

@@ -58,6 +58,23 @@ def test_angular_speed():
     assert err.limit == "max angular speed" and err.value == pytest.approx(3.0, rel=1e-4)
 
 
+def test_the_speeds_the_per_cycle_steps_allow_on_a_slower_cycle():
+    # 0.5 mm / 2 mrad per cycle: at 1 ms 0.5 m/s (below the configured 0.6) and the configured
+    # 2 rad/s, at 4 ms a quarter of that
+    assert LIMITS.setpoint_speeds(0.001) == pytest.approx((0.5, 2.0))
+    assert LIMITS.setpoint_speeds(0.004) == pytest.approx((0.125, 0.5))
+    brisk = line(dx_per_point=0.0003)  # 0.3 m/s
+    check_trajectory(brisk, LIMITS, cycle_s=0.001)
+    err = _rejected(brisk, cycle_s=0.004)  # the link's setpoint could not keep up: refused, not left behind
+    assert err.limit == "max speed" and err.value == pytest.approx(0.3, rel=1e-6)
+    assert "0.125 m/s (max_step_m = 0.0005 m per 4 ms FRI cycle)" in str(err), str(err)
+    check_trajectory(brisk, SafetyLimits(max_step_m=0.002), cycle_s=0.004)  # steps raised for the cycle
+    turning = trajectory([frame(yaw=i * 0.001) for i in range(50)])  # 1 rad/s
+    check_trajectory(turning, LIMITS, cycle_s=0.001)
+    err = _rejected(turning, cycle_s=0.004)
+    assert err.limit == "max angular speed" and "max_step_rad = 0.002 rad per 4 ms FRI cycle" in str(err), str(err)
+
+
 def test_acceleration():
     # at rest up to point 99, 0.3 m/s after it: a = 0.3 / 0.001 = 300 m/s^2 at point 99
     xs = [0.5] * 100 + [0.5 + 0.0003 * k for k in range(1, 100)]

@@ -53,6 +53,7 @@ class FakeClient:
     def __init__(self, arm: "FakeWristApp"):
         self._arm = arm
         self.limits = SafetyLimits()  # the link's defaults: what a checked move is planned within
+        self.max_speeds = self.limits.setpoint_speeds(0.001)  # a 1 kHz KRC
 
     def status(self) -> Status:
         arm = self._arm
