@@ -7,6 +7,7 @@ tests run in file order and build on each other (a demonstration, then a session
 Screenshots go to test-artifacts/ui/jobs_*.png.
 """
 import csv
+import dataclasses
 import io
 import re
 import time
@@ -18,9 +19,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-# Minutes of browser work (5 to 7 minutes of one worker): in make soak, not make test, which it took
-# from 11 to 14.5 (2026-12-17, at 1 kHz) or 15.5 minutes (today's suite) on 2 cores; started first (early).
-pytestmark = [pytest.mark.early, pytest.mark.slow]
+# Minutes of browser work (about 5 minutes of one worker): started first (early) in make test.
+pytestmark = pytest.mark.early
 
 from tests.support.browser import (
     button,
@@ -54,11 +54,12 @@ from tests.support.panel_pages import (
     wait_enabled,
     wait_text,
 )
+from tests.support.origin_probe import PROBE_JS, foreign_site
 from tests.support.real_appliance import appliance_config, bring_up
 
 from appliance.service import Appliance
 from recorder.export.common import load_for_export
-from ui.access import TOKEN_FILE
+from ui.access import POLICY_VIOLATION, TOKEN_FILE
 from ui.panel import Panel
 
 MOTION_BUTTONS = ("Hold", "Teach", "Monitor", "Guided calibration")
@@ -90,9 +91,16 @@ def rig(tmp_path_factory, browser_context_factory):
     config = appliance_config()
     for key, value in CALIBRATION.items():
         setattr(config.calibration, key, value)
-    # The arm at its real speed (paced): flat out, the emulator and the link took a core from the
-    # browser (the module alone: 356 s, paced 320 s).
+    # The arm at its real speed (paced), on a 4 ms FRI cycle (a rate FRI offers, 1-100 ms): the
+    # panel's jobs do not depend on the rate, and the emulator, the link and the recordings then
+    # take a quarter of the CPU of 1 kHz, which the browser's software rendering needs on 2 cores
+    # (the module took 320 s at 1 kHz, 163 s at 4 ms). The 1 kHz path: tests/appliance/. The
+    # per-cycle steps scaled with the cycle, so the arm may move as fast as at 1 kHz (the default
+    # 0.5 mm per 4 ms cycle allows 0.125 m/s: tests/appliance/test_slow_cycle_motion.py).
     config.emulator.paced = True
+    config.robot.cycle_ms = 4.0
+    config.limits = dataclasses.replace(config.limits, max_step_m=4 * config.limits.max_step_m,
+                                        max_step_rad=4 * config.limits.max_step_rad)
     app = Appliance(config.validate(), data_dir, lockstep=True)
     # 15 Hz scene updates (the panel's default is 30): less for the software-rendered 3D views of
     # several browsers on a shared 2-core machine to draw.
@@ -540,6 +548,23 @@ def test_guided_calibration_from_the_panel_saves_a_file_and_shows_a_readable_tab
 # --- access and shutdown ----------------------------------------------------------------------
 
 
+def test_a_websocket_from_another_origin_is_refused_the_panels_own_page_is_served(rig):
+    """A page of another origin, open in the operator's browser, cannot talk to the panel: its
+    websocket is closed before a single message; the same probe from the panel's page is served."""
+    ws_url = f"ws://127.0.0.1:{rig['panel'].port}/"
+    with foreign_site() as url:
+        stranger = rig["context"].new_page()
+        try:
+            stranger.goto(url)
+            result = stranger.evaluate(PROBE_JS, ws_url)
+        finally:
+            stranger.close()
+    assert result["messages"] == 0 and result["code"] == POLICY_VIOLATION, result
+    own = owner_page(rig).evaluate(PROBE_JS, ws_url)
+    assert own["opened"] and own["messages"] >= 1, own
+
+
+@pytest.mark.slow  # a third page load (half a minute): make soak; the token gate's rules: tests/ui/test_panel_units.py
 def test_login_with_token_and_refusal_without(rig, app, tmp_path):
     panel = Panel(app, port=0, data_dir=tmp_path, require_token=True, print_fn=lambda *_a: None).start()
     # A page of its own, closed after: one page load (sending the watcher there and back again was
