@@ -19,7 +19,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-# Minutes of browser work (about 5 minutes of one worker): started first (early) in make test.
+# Minutes of browser work (about 3 minutes of one worker on a 4 ms cycle): started first (early) in make test.
 pytestmark = pytest.mark.early
 
 from tests.support.browser import (
