@@ -15,18 +15,36 @@ CPU second of both processes together, i.e. on one core) does not. The
 ``emulator_lockstep_held_full_path_*`` lines are the same path with the link
 holding the clock, as in an appliance session (this process grants the cycles;
 its CPU counts too).
+
+The floor of this design: ``emulator_transport_floor_*`` is the full path's
+exchange alone, between two Python processes doing no other work (per cycle a
+measurement datagram out, the CAN poll and its two-frame reply over TCP in the
+socketcand text, the answer datagram back; the sizes and bytes of the real
+ones), and ``emulator_mj_step_alone_per_cycle`` MuJoCo's step of the planing
+scene alone. ``emulator_full_path_floor_cpu_realtime_factor`` is one core's
+real-time factor of the two together: what the full path would reach if the
+emulator's and the link's Python cost nothing.
 Prints ``BENCH <name> <value> <unit>`` lines.
 """
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
+import select
 import socket
 import time
 from time import perf_counter
 
+import can
+import mujoco
+from can.interfaces.socketcand.socketcand import convert_can_message_to_ascii_message
+
+from drivers.ati import netcanoem_codec
 from drivers.fri.codec import (
+    CMD_SIZE,
     FLAGS_FOR_CONTROL,
+    MSR_SIZE,
     ControlMode,
     decode_measurement,
     encode,
@@ -35,9 +53,11 @@ from drivers.fri.codec import (
     next_seq,
 )
 from sim.arm_physics import ArmPhysics
+from sim.ati_device import EmulatedNetCanOem
 from sim.control import EmulatorControl
 from sim.emulator import EmulatorConfig, EmulatorProcess
 from sim.krc import Krc
+from sim.socketcand_server import encode_frame
 
 
 def answer_for(sock: socket.socket, seconds: float) -> int:
@@ -169,6 +189,95 @@ def physics_alone(seconds: float) -> float:
     return n / (perf_counter() - t0)
 
 
+#: cycles of the bare exchange timed by transport_floor
+FLOOR_CYCLES = 20000
+
+
+def _ft_poll_and_reply() -> tuple[bytes, bytes]:
+    """The socketcand text of a NETCANOEM gauge poll as python-can sends it, and of the board's reply."""
+    poll = can.Message(arbitration_id=netcanoem_codec.frame_id(0x20, netcanoem_codec.OP_READ_GAUGES),
+                       data=b"", is_extended_id=False)
+    board = EmulatedNetCanOem(None, lambda: (0.0,) * 6)
+    reply = b"".join(encode_frame(frame) for frame in board.handle(poll))
+    return convert_can_message_to_ascii_message(poll).encode("ascii"), reply
+
+
+def _floor_remote(conn, poll: bytes, cycles: int) -> None:
+    """transport_floor's link half: each measurement answered after one F/T poll and its reply."""
+    fri = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    fri.bind(("127.0.0.1", 0))
+    conn.send(fri.getsockname()[1])
+    bus = socket.create_connection(("127.0.0.1", conn.recv()))
+    bus.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    answer = bytes(CMD_SIZE)
+    for _ in range(cycles):
+        _, krc = fri.recvfrom(4096)
+        bus.sendall(poll)
+        select.select([bus], [], [], 5.0)
+        bus.recv(1024)
+        fri.sendto(answer, krc)
+
+
+def transport_floor(cycles: int = FLOOR_CYCLES) -> dict:
+    """The full path's exchange alone, between this process (the emulator's half) and a spawned
+    one (the link's), neither doing any other work: wall and CPU seconds of ``cycles`` cycles."""
+    poll, reply = _ft_poll_and_reply()
+    ctx = multiprocessing.get_context("spawn")
+    conn, child_conn = ctx.Pipe()
+    listener = socket.create_server(("127.0.0.1", 0))
+    remote = ctx.Process(target=_floor_remote, args=(child_conn, poll, cycles), daemon=True)
+    remote.start()
+    fri = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    fri.bind(("127.0.0.1", 0))
+    try:
+        link_address = ("127.0.0.1", conn.recv())
+        conn.send(listener.getsockname()[1])
+        bus, _ = listener.accept()
+        bus.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        measurement = bytes(MSR_SIZE)
+        wall0, cpu0 = perf_counter(), (process_cpu_s(os.getpid()), process_cpu_s(remote.pid))
+        for _ in range(cycles):
+            fri.sendto(measurement, link_address)
+            select.select([bus], [], [], 5.0)
+            bus.recv(1024)
+            bus.sendall(reply)
+            select.select([fri], [], [], 5.0)
+            fri.recvfrom(4096)
+        wall1, cpu1 = perf_counter(), (process_cpu_s(os.getpid()), process_cpu_s(remote.pid))
+        remote.join(5.0)
+    finally:
+        if remote.is_alive():
+            remote.terminate()
+        fri.close()
+        listener.close()
+    return {"cycles": cycles, "wall_s": wall1 - wall0, "cpu_s": (cpu1[0] - cpu0[0]) + (cpu1[1] - cpu0[1])}
+
+
+def mj_step_alone_s(steps: int = 20000) -> float:
+    """CPU seconds of one MuJoCo step of the planing scene (the arm at rest), nothing else."""
+    physics = ArmPhysics(scene="planing", timestep_s=0.001)
+    model, data = physics._model, physics._data
+    t0 = time.process_time()
+    for _ in range(steps):
+        mujoco.mj_step(model, data)
+    return (time.process_time() - t0) / steps
+
+
+def print_floor(held_cpu_factor: float | None) -> None:
+    """Print the design's floor (the exchange and the MuJoCo step alone) and the held full path against it."""
+    r = transport_floor()
+    step_s = mj_step_alone_s()
+    n = r["cycles"]
+    floor_cpu_s = r["cpu_s"] / n + step_s
+    print(f"BENCH emulator_transport_floor_realtime_factor {n * 0.001 / r['wall_s']:.2f} x")
+    print(f"BENCH emulator_transport_floor_cpu_per_cycle {r['cpu_s'] / n * 1e6:.1f} us")
+    print(f"BENCH emulator_mj_step_alone_per_cycle {step_s * 1e6:.1f} us")
+    print(f"BENCH emulator_full_path_floor_cpu_realtime_factor {0.001 / floor_cpu_s:.2f} x")
+    if held_cpu_factor is not None:
+        # how far the held full path is from what no Python work at all would give (1 = at the floor)
+        print(f"BENCH emulator_lockstep_held_full_path_cpu_vs_floor {held_cpu_factor * floor_cpu_s / 0.001:.2f} ratio")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="length of each timed run")
@@ -176,7 +285,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.full_path_only:
         print_full_path(args.seconds)
-        print_full_path(args.seconds, held=True)
+        print_floor(print_full_path(args.seconds, held=True))
         return
 
     before, rt, _ = run_emulator(lockstep=False, seconds=args.seconds)
@@ -207,6 +316,7 @@ def main() -> None:
     # Same run, same load: how much of the KRC cycle's own speed the whole path keeps (1 = no overhead).
     print(f"BENCH emulator_lockstep_full_path_cpu_vs_krc_cycle {free_cpu_factor / krc_factor:.2f} ratio")
     print(f"BENCH emulator_lockstep_held_full_path_cpu_vs_krc_cycle {held_cpu_factor / krc_factor:.2f} ratio")
+    print_floor(held_cpu_factor)
 
 
 if __name__ == "__main__":
