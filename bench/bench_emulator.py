@@ -256,7 +256,7 @@ def transport_floor(cycles: int = FLOOR_CYCLES) -> dict:
 def mj_step_alone_s(steps: int = 20000) -> float:
     """CPU seconds of one MuJoCo step of the planing scene (the arm at rest), nothing else."""
     physics = ArmPhysics(scene="planing", timestep_s=0.001)
-    model, data = physics._model, physics._data
+    model, data = physics.model, physics.data
     t0 = time.process_time()
     for _ in range(steps):
         mujoco.mj_step(model, data)
