@@ -263,7 +263,7 @@ def mj_step_alone_s(steps: int = 20000) -> float:
     return (time.process_time() - t0) / steps
 
 
-def print_floor(held_cpu_factor: float | None) -> None:
+def print_floor(held_cpu_factor: float) -> None:
     """Print the design's floor (the exchange and the MuJoCo step alone) and the held full path against it."""
     r = transport_floor()
     step_s = mj_step_alone_s()
@@ -273,9 +273,8 @@ def print_floor(held_cpu_factor: float | None) -> None:
     print(f"BENCH emulator_transport_floor_cpu_per_cycle {r['cpu_s'] / n * 1e6:.1f} us")
     print(f"BENCH emulator_mj_step_alone_per_cycle {step_s * 1e6:.1f} us")
     print(f"BENCH emulator_full_path_floor_cpu_realtime_factor {0.001 / floor_cpu_s:.2f} x")
-    if held_cpu_factor is not None:
-        # how far the held full path is from what no Python work at all would give (1 = at the floor)
-        print(f"BENCH emulator_lockstep_held_full_path_cpu_vs_floor {held_cpu_factor * floor_cpu_s / 0.001:.2f} ratio")
+    # how far the held full path is from what no Python work at all would give (1 = at the floor)
+    print(f"BENCH emulator_lockstep_held_full_path_cpu_vs_floor {held_cpu_factor * floor_cpu_s / 0.001:.2f} ratio")
 
 
 def main() -> None:
